@@ -1,0 +1,59 @@
+cmake_minimum_required(VERSION 3.22)
+project(flexctl VERSION 0.1.0 LANGUAGES C CXX)
+
+option(FLEXCTL_WITH_COMEDI "Build the Comedi DAQ backend" ON)
+option(FLEXCTL_BUILD_TESTS "Build the test suite" ON)
+option(FLEXCTL_BUILD_BENCHMARKS "Build the flexctl_bench Google Benchmark executable" OFF)
+option(FLEXCTL_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(FLEXCTL_STRICT "Treat warnings as errors" OFF)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE RelWithDebInfo CACHE STRING "Build type" FORCE)
+endif()
+
+include(GNUInstallDirs)
+find_package(PkgConfig REQUIRED)
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(yaml-cpp REQUIRED)
+find_package(spdlog REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(Threads REQUIRED)
+pkg_check_modules(SYSTEMD REQUIRED IMPORTED_TARGET libsystemd)
+if(FLEXCTL_WITH_COMEDI)
+  pkg_check_modules(COMEDI REQUIRED IMPORTED_TARGET comedilib)
+endif()
+
+# Warnings apply to our targets only (an interface target every module links privately).
+add_library(flexctl_warnings INTERFACE)
+target_compile_options(flexctl_warnings INTERFACE
+  -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wsign-conversion -Wnon-virtual-dtor
+  $<$<BOOL:${FLEXCTL_STRICT}>:-Werror>)
+if(FLEXCTL_SANITIZE)
+  target_compile_options(flexctl_warnings INTERFACE -fsanitize=address,undefined -fno-omit-frame-pointer
+    -fno-sanitize-recover=undefined)
+  target_link_options(flexctl_warnings INTERFACE -fsanitize=address,undefined)
+endif()
+
+# The git revision goes into telemetry headers and model files.
+execute_process(COMMAND git rev-parse --short=12 HEAD
+  WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}
+  OUTPUT_VARIABLE FLEXCTL_GIT_REVISION OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
+if(NOT FLEXCTL_GIT_REVISION)
+  set(FLEXCTL_GIT_REVISION "unknown")
+endif()
+
+add_subdirectory(mpc)
+
+add_subdirectory(hal)
+add_subdirectory(config)
+add_subdirectory(daemon)
+
+
+if(FLEXCTL_BUILD_TESTS OR FLEXCTL_BUILD_BENCHMARKS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()

@@ -1,0 +1,26 @@
+configure_file(src/version.hpp.in ${CMAKE_CURRENT_BINARY_DIR}/generated/flexctl/daemon/version.hpp @ONLY)
+
+add_library(flexctl_daemon
+  src/json.cpp
+  src/setup.cpp
+  src/metrics.cpp
+  src/simulate.cpp
+  src/plots.cpp
+  src/cmd_simulate.cpp
+)
+add_library(flexctl::daemon ALIAS flexctl_daemon)
+target_include_directories(flexctl_daemon PUBLIC
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_BINARY_DIR}/generated>)
+target_link_libraries(flexctl_daemon
+  PUBLIC flexctl::config flexctl::hal flexctl::mpc spdlog::spdlog Threads::Threads
+  PRIVATE flexctl_warnings)
+target_compile_definitions(flexctl_daemon PRIVATE
+  FLEXCTL_SOURCE_TOOLS_DIR="${PROJECT_SOURCE_DIR}/tools"
+  FLEXCTL_INSTALLED_TOOLS_DIR="${CMAKE_INSTALL_FULL_DATADIR}/flexctl/tools")
+
+add_executable(flexctl src/main.cpp)
+target_link_libraries(flexctl PRIVATE flexctl::daemon CLI11::CLI11 flexctl_warnings)
+install(TARGETS flexctl RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(FILES ${PROJECT_SOURCE_DIR}/tools/plot_simulation.py
+  DESTINATION ${CMAKE_INSTALL_DATADIR}/flexctl/tools)

@@ -1,0 +1,36 @@
+#pragma once
+
+/// @file
+/// Setup shared by every command: the plant model, step-response models and the control scheme
+/// built from the effective configuration. Not real-time safe (allocates, throws).
+
+#include <memory>
+
+#include "flexctl/config/config.hpp"
+#include "flexctl/hal/beam_model.hpp"
+#include "flexctl/mpc/scheme.hpp"
+#include "flexctl/mpc/step_model.hpp"
+
+namespace flexctl::daemon {
+
+/// Controller period Ts [s] of a configuration.
+[[nodiscard]] double period_s(const config::Config& cfg) noexcept;
+
+/// Step-model length Nm [samples]: controller.model_length_s / Ts, rounded.
+[[nodiscard]] int model_length_samples(const config::Config& cfg) noexcept;
+
+/// V_theta setpoint [V] of the configured joint-angle setpoint.
+[[nodiscard]] double theta_setpoint_v(const config::Config& cfg) noexcept;
+
+/// Step-response models from the exact ZOH plant: what stands in for the open-loop tests until a
+/// model is identified. theta <- v_m integrates (constant-slope tail); the others hold.
+[[nodiscard]] mpc::PlantStepModels exact_step_models(const hal::BeamModel& model, double ts_s,
+                                                     int length);
+
+/// The configured scheme (kind overrides controller.scheme) on the given step models.
+/// @throws std::invalid_argument naming the setting at fault.
+[[nodiscard]] std::unique_ptr<mpc::Scheme> build_scheme(const config::Config& cfg,
+                                                        mpc::SchemeKind kind,
+                                                        const mpc::PlantStepModels& models);
+
+}  // namespace flexctl::daemon

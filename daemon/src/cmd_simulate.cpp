@@ -1,0 +1,177 @@
+#include <spdlog/spdlog.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <iostream>
+#include <stdexcept>
+#include <vector>
+
+#include "flexctl/daemon/commands.hpp"
+#include "flexctl/daemon/json.hpp"
+#include "flexctl/daemon/plots.hpp"
+#include "flexctl/daemon/setup.hpp"
+#include "flexctl/daemon/simulate.hpp"
+#include "flexctl/hal/beam_model.hpp"
+
+namespace flexctl::daemon {
+
+namespace {
+
+/// Hassan et al. 2007, Table 4 (simulation): max tip after 15 s [mm], damping within 15 s [%].
+struct PaperRow {
+  mpc::SchemeKind scheme;
+  double tip_mm;
+  double damping_pct;
+};
+constexpr PaperRow kPaperTable4[] = {{mpc::SchemeKind::kNC, 7.85, 1.48},
+                                     {mpc::SchemeKind::kMC, 2.04, 2.59},
+                                     {mpc::SchemeKind::kPC, 1.71, 2.58},
+                                     {mpc::SchemeKind::kMP, 0.46, 3.66}};
+
+const PaperRow* paper_row(mpc::SchemeKind k) {
+  for (const PaperRow& r : kPaperTable4) {
+    if (r.scheme == k) return &r;
+  }
+  return nullptr;
+}
+
+std::vector<mpc::SchemeKind> schemes_of(const std::string& name) {
+  if (name == "all") {
+    return {mpc::SchemeKind::kNC, mpc::SchemeKind::kMC, mpc::SchemeKind::kPC, mpc::SchemeKind::kMP,
+            mpc::SchemeKind::kMIMO};
+  }
+  return {mpc::parse_scheme(name)};
+}
+
+std::string fmt_opt(const std::optional<double>& v, const char* f) {
+  if (!v) return "-";
+  char buf[32];
+  std::snprintf(buf, sizeof buf, f, *v);
+  return buf;
+}
+
+void write_json(const std::vector<SimulationResult>& results) {
+  JsonWriter j;
+  j.begin_object().key("runs").begin_array();
+  for (const SimulationResult& r : results) {
+    const RunMetrics& m = r.metrics;
+    auto opt = [&](const char* key, const std::optional<double>& v) {
+      j.key(key);
+      if (v) {
+        j.value(*v);
+      } else {
+        j.null();
+      }
+    };
+    j.begin_object()
+        .key("scheme")
+        .value(mpc::to_string(r.scheme))
+        .key("tip_max_14_15_mm")
+        .value(m.tip_max_14_15_mm);
+    opt("tip_max_after_rotation_mm", m.tip_max_after_rotation_mm);
+    opt("damping_ratio_pct", m.damping_ratio_pct);
+    j.key("theta_final_deg").value(m.theta_final_deg);
+    opt("rotation_time_s", m.rotation_time_s);
+    j.key("motor_v_peak").value(m.motor_v_peak).key("pzt_v_peak").value(m.pzt_v_peak);
+    j.key("qp_status_counts").begin_object();
+    for (int s = 0; s < mpc::kDmcStatusCount; ++s) {
+      j.key(mpc::to_string(static_cast<mpc::DmcStatus>(s)))
+          .value(static_cast<unsigned long long>(r.dmc_status_counts[static_cast<std::size_t>(s)]));
+    }
+    j.end_object();
+    j.key("faulted").value(r.faulted);
+    if (const PaperRow* p = paper_row(r.scheme)) {
+      j.key("paper").begin_object().key("tip_max_mm").value(p->tip_mm);
+      j.key("damping_ratio_pct").value(p->damping_pct).end_object();
+    }
+    j.end_object();
+  }
+  j.end_array().end_object();
+  std::cout << j.str() << "\n";
+}
+
+void write_table(const config::Config& cfg, const std::vector<SimulationResult>& results,
+                 double duration_s) {
+  std::printf("flexctl simulate: preset %s, Ts %.3g ms, setpoint %.3g deg, %.3g s per scheme\n\n",
+              cfg.preset.c_str(), cfg.loop.period_ms, cfg.motion.setpoint_deg, duration_s);
+  std::printf("%-6s %12s %12s %10s %10s %10s %10s %10s | %11s %10s\n", "scheme", "tip14-15 mm",
+              "tip>t98 mm", "damping %", "theta deg", "t98 s", "|v_m| V", "|v_p| V",
+              "paper tip mm", "paper %");
+  for (const SimulationResult& r : results) {
+    const RunMetrics& m = r.metrics;
+    const PaperRow* p = paper_row(r.scheme);
+    std::printf("%-6s %12.4f %12s %10s %10.3f %10s %10.3g %10.3g | %11s %10s%s\n",
+                std::string(mpc::to_string(r.scheme)).c_str(), m.tip_max_14_15_mm,
+                fmt_opt(m.tip_max_after_rotation_mm, "%.4f").c_str(),
+                fmt_opt(m.damping_ratio_pct, "%.3f").c_str(), m.theta_final_deg,
+                fmt_opt(m.rotation_time_s, "%.3f").c_str(), m.motor_v_peak, m.pzt_v_peak,
+                p ? fmt_opt(p->tip_mm, "%.2f").c_str() : "-",
+                p ? fmt_opt(p->damping_pct, "%.2f").c_str() : "-",
+                r.faulted ? ("  FAULT: " + r.fault).c_str() : "");
+  }
+}
+
+}  // namespace
+
+int cmd_simulate(const config::Config& cfg, const SimulateOptions& opt) {
+  const std::vector<mpc::SchemeKind> kinds = schemes_of(opt.scheme);
+  if (!(opt.duration_s > 0.0) || opt.duration_s > 3600.0) {
+    throw std::invalid_argument("--duration " + std::to_string(opt.duration_s) +
+                                " must be in (0, 3600] s");
+  }
+  if (!opt.out_dir.empty()) std::filesystem::create_directories(opt.out_dir);
+  const hal::BeamModel plant(cfg.plant);
+  const double ts = period_s(cfg);
+  const mpc::PlantStepModels models = exact_step_models(plant, ts, model_length_samples(cfg));
+
+  const bool tty = isatty(STDERR_FILENO) == 1;
+  std::vector<SimulationResult> results;
+  bool any_fault = false;
+  const auto wall0 = std::chrono::steady_clock::now();
+  for (const mpc::SchemeKind kind : kinds) {
+    const std::string name(mpc::to_string(kind));
+    ProgressFn progress;
+    if (tty) {
+      progress = [&name](double done, double total) {
+        std::fprintf(stderr, "\rsimulate %-4s %6.1f / %.1f s", name.c_str(), done, total);
+        if (done >= total) std::fprintf(stderr, "\r\033[K");
+      };
+    }
+    SimulationResult r = simulate(cfg, plant, models, kind, opt.duration_s, progress);
+    any_fault = any_fault || r.faulted;
+    if (r.faulted) spdlog::error("{}: {}; outputs were set to 0 V", name, r.fault);
+    if (!opt.out_dir.empty()) {
+      const std::filesystem::path dir(opt.out_dir);
+      write_telemetry_csv((dir / ("telemetry_" + name + ".csv")).string(), r, cfg);
+      write_trace_csv((dir / ("trace_" + name + ".csv")).string(), r);
+    }
+    r.trace = TruthTrace{};  // the metrics are computed; free the sub-step trace
+    r.samples.clear();
+    results.push_back(std::move(r));
+  }
+  const double wall_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
+  spdlog::info("simulated {} scheme(s) x {} s in {:.3f} s wall ({:.0f}x real time)",
+               results.size(), opt.duration_s, wall_s,
+               static_cast<double>(results.size()) * opt.duration_s / wall_s);
+
+  if (opt.json) {
+    write_json(results);
+  } else {
+    write_table(cfg, results, opt.duration_s);
+  }
+  if (!opt.out_dir.empty() && opt.plots) {
+    std::vector<std::string> names;
+    for (const SimulationResult& r : results) names.emplace_back(mpc::to_string(r.scheme));
+    if (!plot_simulation(opt.out_dir, names)) {
+      spdlog::error("plotting failed (python3-matplotlib missing?); the CSV files are in {}",
+                    opt.out_dir);
+      return kExitInternal;
+    }
+  }
+  return any_fault ? kExitFault : kExitOk;
+}
+
+}  // namespace flexctl::daemon

@@ -1,0 +1,9 @@
+add_library(flexctl_mpc
+  src/step_model.cpp
+  src/kernels.cpp
+  src/dmc.cpp
+  src/scheme.cpp
+)
+add_library(flexctl::mpc ALIAS flexctl_mpc)
+target_include_directories(flexctl_mpc PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>)
+target_link_libraries(flexctl_mpc PUBLIC Eigen3::Eigen PRIVATE flexctl_warnings)

@@ -1,0 +1,70 @@
+#pragma once
+
+/// @file
+/// A control scheme: one or two DMC controllers composed as in the paper's section 4, seen by
+/// the loop as a two-input, two-output law in physical units.
+
+#include <array>
+#include <cstdint>
+#include <memory>
+#include <string_view>
+
+#include "flexctl/mpc/params.hpp"
+#include "flexctl/mpc/step_model.hpp"
+
+namespace flexctl::mpc {
+
+/// Outcome of one control step. Constrained and iteration-limit outcomes are normal operation.
+enum class DmcStatus : std::uint8_t {
+  kUnconstrained,   ///< the unconstrained move satisfied every limit (or no limits are set)
+  kConstrained,     ///< the constrained optimum was found by the active-set solve
+  kIterationLimit,  ///< the QP hit its iteration cap; the documented fallback move was used
+  kNonFiniteInput,  ///< a measurement was not finite; the moves are zero
+};
+inline constexpr int kDmcStatusCount = 4;
+
+/// Name of a status as used in JSON and telemetry. @note Real-time safe.
+[[nodiscard]] std::string_view to_string(DmcStatus s) noexcept;
+/// Parses "NC", "MC", "PC", "MP", "MIMO". @throws std::invalid_argument otherwise.
+[[nodiscard]] SchemeKind parse_scheme(std::string_view name);
+/// "NC", "MC", ... @note Real-time safe.
+[[nodiscard]] std::string_view to_string(SchemeKind k) noexcept;
+
+/// Measurements and moves of the two-by-two plant: index 0 = theta / v_m, 1 = vibration / v_p.
+using Vec2 = std::array<double, 2>;
+
+/// A control scheme. Lifecycle: build (allocates, throws) -> `reset(y)` on arming -> per sample
+/// `update(y, u)` then `commit(u_applied)` with what the DAQ really applied.
+class Scheme {
+ public:
+  virtual ~Scheme() = default;
+
+  /// Bumpless arm: predicted profiles start at the measured outputs, past moves are zero, the
+  /// held outputs are `u_held`. @note Real-time safe.
+  virtual void reset(const Vec2& y, const Vec2& u_held) noexcept = 0;
+
+  /// Computes the outputs u(t_k) from the measurement y(t_k) [V]; does not yet commit them to
+  /// the predicted profile. @note Real-time safe: noexcept, allocation-free (tested).
+  [[nodiscard]] virtual DmcStatus update(const Vec2& y, Vec2& u) noexcept = 0;
+
+  /// Commits the outputs actually applied (after amplifier clamping) to the predicted profiles.
+  /// @note Real-time safe.
+  virtual void commit(const Vec2& u_applied) noexcept = 0;
+
+  /// Changes the theta setpoint [V of V_theta]; the vibration setpoint stays 0.
+  /// @note Real-time safe.
+  virtual void set_setpoint(double theta_sp_v) noexcept = 0;
+
+  [[nodiscard]] virtual SchemeKind kind() const noexcept = 0;
+
+  /// Worst 2-norm condition number of the schemes' Hessians A^T Q A + R (setup diagnostics).
+  [[nodiscard]] virtual double hessian_condition() const noexcept = 0;
+};
+
+/// Builds a scheme from step-response models and tuning. @throws std::invalid_argument naming
+/// the setting at fault. Not real-time safe.
+[[nodiscard]] std::unique_ptr<Scheme> make_scheme(const ControllerParams& params,
+                                                  const PlantStepModels& models, double ts_s,
+                                                  double theta_sp_v);
+
+}  // namespace flexctl::mpc

@@ -1,0 +1,224 @@
+#include "flexctl/mpc/scheme.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "flexctl/mpc/dmc.hpp"
+
+namespace flexctl::mpc {
+
+std::string_view to_string(DmcStatus s) noexcept {
+  switch (s) {
+    case DmcStatus::kUnconstrained: return "unconstrained";
+    case DmcStatus::kConstrained: return "constrained";
+    case DmcStatus::kIterationLimit: return "iteration_limit";
+    case DmcStatus::kNonFiniteInput: return "non_finite_input";
+  }
+  return "unknown";
+}
+
+std::string_view to_string(SchemeKind k) noexcept {
+  switch (k) {
+    case SchemeKind::kNC: return "NC";
+    case SchemeKind::kMC: return "MC";
+    case SchemeKind::kPC: return "PC";
+    case SchemeKind::kMP: return "MP";
+    case SchemeKind::kMIMO: return "MIMO";
+  }
+  return "unknown";
+}
+
+SchemeKind parse_scheme(std::string_view name) {
+  for (const SchemeKind k : {SchemeKind::kNC, SchemeKind::kMC, SchemeKind::kPC, SchemeKind::kMP,
+                             SchemeKind::kMIMO}) {
+    if (name == to_string(k)) return k;
+  }
+  throw std::invalid_argument("unknown scheme '" + std::string(name) +
+                              "' (expected NC, MC, PC, MP or MIMO)");
+}
+
+namespace {
+
+constexpr int kTheta = 0;
+constexpr int kVib = 1;
+constexpr int kMotor = 0;
+constexpr int kPzt = 1;
+
+/// One DMC controller of a scheme and which plant CVs / MVs it sees.
+struct Loop {
+  std::unique_ptr<DmcModel> model;
+  std::unique_ptr<DmcController> controller;
+  std::vector<int> cvs;  // plant CV index of each controller CV
+  std::vector<int> mvs;  // plant MV index of each controller MV
+  Eigen::VectorXd y, y_sp, du;
+};
+
+/// The paper's schemes as one or two decentralised DMC controllers; each models only its own
+/// MVs, so the other controller's action reaches it through the correction d.
+class ComposedScheme final : public Scheme {
+ public:
+  ComposedScheme(SchemeKind kind, std::vector<Loop> loops, double theta_sp_v)
+      : kind_(kind), loops_(std::move(loops)), theta_sp_v_(theta_sp_v) {
+    for (Loop& l : loops_) {
+      for (const int mv : l.mvs) driven_[static_cast<std::size_t>(mv)] = true;
+    }
+    set_setpoint(theta_sp_v);
+  }
+
+  void reset(const Vec2& y, const Vec2& u_held) noexcept override {
+    for (std::size_t j = 0; j < 2; ++j) u_prev_[j] = driven_[j] ? u_held[j] : 0.0;
+    for (Loop& l : loops_) {
+      for (std::size_t i = 0; i < l.cvs.size(); ++i) {
+        l.y(static_cast<Eigen::Index>(i)) = y[static_cast<std::size_t>(l.cvs[i])];
+      }
+      l.controller->reset(l.y);
+    }
+  }
+
+  DmcStatus update(const Vec2& y, Vec2& u) noexcept override {
+    if (!std::isfinite(y[0]) || !std::isfinite(y[1])) {
+      u = u_prev_;
+      nonfinite_ = true;
+      return DmcStatus::kNonFiniteInput;
+    }
+    nonfinite_ = false;
+    u = {0.0, 0.0};
+    for (Loop& l : loops_) {
+      for (std::size_t i = 0; i < l.cvs.size(); ++i) {
+        l.y(static_cast<Eigen::Index>(i)) = y[static_cast<std::size_t>(l.cvs[i])];
+      }
+      l.controller->correct(l.y);
+      l.controller->compute(l.y, l.y_sp, l.du);
+      for (std::size_t j = 0; j < l.mvs.size(); ++j) {
+        const auto mv = static_cast<std::size_t>(l.mvs[j]);
+        u[mv] = u_prev_[mv] + l.du(static_cast<Eigen::Index>(j));
+      }
+    }
+    return DmcStatus::kUnconstrained;
+  }
+
+  void commit(const Vec2& u_applied) noexcept override {
+    for (Loop& l : loops_) {
+      for (std::size_t j = 0; j < l.mvs.size(); ++j) {
+        const auto mv = static_cast<std::size_t>(l.mvs[j]);
+        // A non-finite sample never moved the actuators: commit no move for it.
+        l.du(static_cast<Eigen::Index>(j)) = nonfinite_ ? 0.0 : u_applied[mv] - u_prev_[mv];
+      }
+      l.controller->commit(l.du);
+    }
+    if (!nonfinite_) {
+      for (std::size_t j = 0; j < 2; ++j) u_prev_[j] = driven_[j] ? u_applied[j] : 0.0;
+    }
+  }
+
+  void set_setpoint(double theta_sp_v) noexcept override {
+    theta_sp_v_ = theta_sp_v;
+    for (Loop& l : loops_) {
+      for (std::size_t i = 0; i < l.cvs.size(); ++i) {
+        l.y_sp(static_cast<Eigen::Index>(i)) = l.cvs[i] == kTheta ? theta_sp_v : 0.0;
+      }
+    }
+  }
+
+  [[nodiscard]] SchemeKind kind() const noexcept override { return kind_; }
+
+  [[nodiscard]] double hessian_condition() const noexcept override {
+    double worst = 0.0;
+    for (const Loop& l : loops_) worst = std::max(worst, l.model->hessian_condition());
+    return worst;
+  }
+
+ private:
+  SchemeKind kind_;
+  std::vector<Loop> loops_;
+  double theta_sp_v_;
+  Vec2 u_prev_{0.0, 0.0};
+  std::array<bool, 2> driven_{false, false};
+  bool nonfinite_ = false;
+};
+
+double sum_squares(const StepModel& m, int P) {
+  double s = 0.0;
+  for (int k = 1; k <= P; ++k) s += m.a(k) * m.a(k);
+  return s;
+}
+
+}  // namespace
+
+std::unique_ptr<Scheme> make_scheme(const ControllerParams& params, const PlantStepModels& models,
+                                    double ts_s, double theta_sp_v) {
+  const int p_theta = params.prediction_horizon.theta;
+  const int p_vib = params.prediction_horizon.vibration;
+  const auto& pair = models.pair;
+  if (std::abs(models.ts_s - ts_s) > 1e-9 * ts_s) {
+    throw std::invalid_argument("step models were taken at Ts = " + std::to_string(models.ts_s) +
+                                " s but the loop runs at " + std::to_string(ts_s) + " s");
+  }
+  // DESIGN.md section 3: lambda from the step responses over each CV's own horizon, the same in
+  // every scheme so that results are comparable.
+  const double lambda_m = params.move_suppression.motor * sum_squares(pair[kTheta][kMotor], p_theta);
+  const double lambda_p = params.move_suppression.pzt * sum_squares(pair[kVib][kPzt], p_vib);
+  const double alpha_theta = pdt_alpha(ts_s, params.pdt.theta_tau_s);
+  const double alpha_vib = pdt_alpha(ts_s, params.pdt.vibration_tau_s);
+
+  auto cv_spec = [&](int cv, std::vector<int> mvs) {
+    CvSpec s;
+    for (const int mv : mvs) {
+      s.models.push_back(pair[static_cast<std::size_t>(cv)][static_cast<std::size_t>(mv)]);
+    }
+    s.prediction_horizon = cv == kTheta ? p_theta : p_vib;
+    s.weight = cv == kTheta ? params.output_weight.theta : params.output_weight.vibration;
+    s.pdt_alpha = cv == kTheta ? alpha_theta : alpha_vib;
+    s.pdt_shape = params.pdt.shape;
+    return s;
+  };
+  auto mv_spec = [&](int mv) {
+    MvSpec s;
+    s.move_horizon = mv == kMotor ? params.move_horizon.motor : params.move_horizon.pzt;
+    s.lambda = mv == kMotor ? lambda_m : lambda_p;
+    return s;
+  };
+  auto make_loop = [&](std::vector<int> cvs, std::vector<int> mvs) {
+    Loop l;
+    std::vector<CvSpec> cv_specs;
+    for (const int cv : cvs) cv_specs.push_back(cv_spec(cv, mvs));
+    std::vector<MvSpec> mv_specs;
+    for (const int mv : mvs) mv_specs.push_back(mv_spec(mv));
+    l.model = std::make_unique<DmcModel>(std::move(cv_specs), std::move(mv_specs));
+    l.controller = std::make_unique<DmcController>(*l.model);
+    l.cvs = std::move(cvs);
+    l.mvs = std::move(mvs);
+    l.y = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(l.cvs.size()));
+    l.y_sp = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(l.cvs.size()));
+    l.du = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(l.mvs.size()));
+    return l;
+  };
+
+  std::vector<Loop> loops;
+  switch (params.scheme) {
+    case SchemeKind::kNC:
+      loops.push_back(make_loop({kTheta}, {kMotor}));
+      break;
+    case SchemeKind::kMC:
+      loops.push_back(make_loop({kTheta, kVib}, {kMotor}));
+      break;
+    case SchemeKind::kPC:
+      loops.push_back(make_loop({kTheta}, {kMotor}));
+      loops.push_back(make_loop({kVib}, {kPzt}));
+      break;
+    case SchemeKind::kMP:
+      loops.push_back(make_loop({kTheta, kVib}, {kMotor}));
+      loops.push_back(make_loop({kVib}, {kPzt}));
+      break;
+    case SchemeKind::kMIMO:
+      loops.push_back(make_loop({kTheta, kVib}, {kMotor, kPzt}));
+      break;
+  }
+  return std::make_unique<ComposedScheme>(params.scheme, std::move(loops), theta_sp_v);
+}
+
+}  // namespace flexctl::mpc
