@@ -2,6 +2,12 @@ configure_file(src/version.hpp.in ${CMAKE_CURRENT_BINARY_DIR}/generated/flexctl/
 
 add_library(flexctl_daemon
   src/json.cpp
+  src/rt.cpp
+  src/supervisor.cpp
+  src/cycle.cpp
+  src/telemetry.cpp
+  src/fault_report.cpp
+  src/loop.cpp
   src/setup.cpp
   src/metrics.cpp
   src/simulate.cpp

@@ -1,0 +1,122 @@
+// Closed loop on the simulated rig in stepped time: the paper's schemes on the paper's plant,
+// asserting behaviour (settling, residual vibration, the allocation contract), never wall time.
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "flexctl/config/config.hpp"
+#include "flexctl/daemon/setup.hpp"
+#include "flexctl/daemon/simulate.hpp"
+#include "flexctl/hal/beam_model.hpp"
+#include "support/alloc_counter.hpp"
+
+namespace flexctl {
+namespace {
+
+config::Config preset(const std::string& name) {
+  config::LoadRequest req;
+  req.preset = name;
+  return config::load(req);
+}
+
+class PaperSimulation : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    cfg_ = preset("paper-simulation");
+    plant_ = std::make_unique<hal::BeamModel>(cfg_.plant);
+    models_ = daemon::exact_step_models(*plant_, daemon::period_s(cfg_),
+                                        daemon::model_length_samples(cfg_));
+  }
+  daemon::SimulationResult run(mpc::SchemeKind k, double duration_s = 20.0) {
+    return daemon::simulate(cfg_, *plant_, models_, k, duration_s);
+  }
+  config::Config cfg_;
+  std::unique_ptr<hal::BeamModel> plant_;
+  mpc::PlantStepModels models_;
+};
+
+TEST_F(PaperSimulation, NcReachesTheSetpointWithinOnePercentAndHolds) {
+  const daemon::SimulationResult r = run(mpc::SchemeKind::kNC);
+  ASSERT_FALSE(r.faulted) << r.fault;
+  ASSERT_TRUE(r.metrics.rotation_time_s.has_value());
+  const double tol_deg = 0.01 * cfg_.motion.setpoint_deg;
+  // Hold: every sub-step of the last 5 s within 1 % (the vibration rides on the hub angle).
+  const auto& t = r.trace;
+  for (std::size_t i = 0; i < t.t_s.size(); ++i) {
+    if (t.t_s[i] >= 15.0) {
+      ASSERT_NEAR(t.theta_deg[i], cfg_.motion.setpoint_deg, tol_deg) << "t = " << t.t_s[i];
+    }
+  }
+  EXPECT_NEAR(r.metrics.theta_final_deg, cfg_.motion.setpoint_deg, tol_deg);
+}
+
+TEST_F(PaperSimulation, MpLeavesLessThanTenPercentOfNcResidualVibration) {
+  const daemon::SimulationResult nc = run(mpc::SchemeKind::kNC);
+  const daemon::SimulationResult mp = run(mpc::SchemeKind::kMP);
+  ASSERT_GT(nc.metrics.tip_max_14_15_mm, 1.0);  // NC really vibrates: the check can fail
+  EXPECT_LT(mp.metrics.tip_max_14_15_mm, 0.1 * nc.metrics.tip_max_14_15_mm);
+  EXPECT_NEAR(mp.metrics.theta_final_deg, cfg_.motion.setpoint_deg,
+              0.01 * cfg_.motion.setpoint_deg);
+}
+
+TEST_F(PaperSimulation, EverySchemeGivesFiniteMovesAndTheUnconstrainedStatus) {
+  for (const mpc::SchemeKind k : {mpc::SchemeKind::kNC, mpc::SchemeKind::kMC,
+                                  mpc::SchemeKind::kPC, mpc::SchemeKind::kMP,
+                                  mpc::SchemeKind::kMIMO}) {
+    const daemon::SimulationResult r = run(k, 5.0);
+    ASSERT_FALSE(r.faulted) << mpc::to_string(k) << ": " << r.fault;
+    for (const auto& s : r.samples) {
+      ASSERT_TRUE(std::isfinite(s.u.v_m_v) && std::isfinite(s.u.v_p_v)) << mpc::to_string(k);
+    }
+    EXPECT_EQ(r.dmc_status_counts[static_cast<std::size_t>(mpc::DmcStatus::kUnconstrained)],
+              r.samples.size() - 1)
+        << mpc::to_string(k);
+  }
+}
+
+// The runner's timing contract: u(t_k) acts from t_k on (no extra sample of delay), so the hub
+// already turns during the first sub-step after the first nonzero move.
+TEST_F(PaperSimulation, MovesActWithoutDelayAndAreHeldForOnePeriod) {
+  const daemon::SimulationResult r = run(mpc::SchemeKind::kNC, 0.05);
+  ASSERT_GE(r.samples.size(), 3u);
+  ASSERT_GT(std::abs(r.samples[0].u.v_m_v), 0.0);  // the PDT asks for motion at once
+  const auto substeps = static_cast<std::size_t>(cfg_.loop.period_ms / cfg_.sim.substep_ms);
+  // Trace entry 0 is t = 0; entries 1..substeps are the first period, under u(t_0).
+  EXPECT_GT(std::abs(r.trace.theta_deg[1]), 0.0);
+  for (std::size_t i = 1; i <= substeps; ++i) {
+    EXPECT_EQ(r.trace.v_m_v[i], r.samples[0].u.v_m_v) << i;
+  }
+}
+
+// Allocation contract of every scheme (issue 4): 10,000 updates + commits on both presets.
+TEST(SchemeAllocations, TenThousandUpdatesOfEverySchemeAllocateNothing) {
+  ASSERT_TRUE(test::allocation_counter_works());
+  for (const char* name : {"paper-simulation", "lab-rig"}) {
+    const config::Config cfg = preset(name);
+    const hal::BeamModel plant(cfg.plant);
+    const mpc::PlantStepModels models = daemon::exact_step_models(
+        plant, daemon::period_s(cfg), daemon::model_length_samples(cfg));
+    for (const mpc::SchemeKind k : {mpc::SchemeKind::kNC, mpc::SchemeKind::kMC,
+                                    mpc::SchemeKind::kPC, mpc::SchemeKind::kMP,
+                                    mpc::SchemeKind::kMIMO}) {
+      auto scheme = daemon::build_scheme(cfg, k, models);
+      scheme->reset({0.0, 0.0}, {0.0, 0.0});
+      mpc::Vec2 u{};
+      std::uint64_t allocations = 0;
+      {
+        test::AllocationCounter counter;
+        for (int i = 0; i < 10000; ++i) {
+          const mpc::Vec2 y{1e-4 * (i % 97), 1e-5 * (i % 13)};
+          (void)scheme->update(y, u);
+          scheme->commit(u);
+        }
+        allocations = counter.count();
+      }
+      EXPECT_EQ(allocations, 0u) << name << " " << mpc::to_string(k);
+    }
+  }
+}
+
+}  // namespace
+}  // namespace flexctl
