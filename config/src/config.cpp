@@ -1,0 +1,828 @@
+#include "flexctl/config/config.hpp"
+
+#include <algorithm>
+#include <cctype>
+#include <charconv>
+#include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <initializer_list>
+#include <limits>
+#include <map>
+#include <numeric>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <utility>
+#include <vector>
+
+#include "fields.hpp"
+#include "presets.hpp"
+#include "yaml_tree.hpp"
+
+namespace flexctl::config {
+namespace {
+
+using detail::ConfigField;
+using detail::Field;
+using detail::Overload;
+using detail::shorten;
+using detail::SiteField;
+using detail::Source;
+using detail::YamlNode;
+
+constexpr std::string_view kDefaultPreset = "lab-rig";
+
+/// Precedence of where a value came from (later layers win, and are blamed first).
+enum class Layer : std::uint8_t { kDefault, kPreset, kFile, kOverride };
+
+struct Origin {
+  Layer layer = Layer::kDefault;
+  std::string where;  ///< "rig.yaml:41", "--set plant.modes=12"; empty for struct defaults
+};
+
+/// The value as the user wrote it, for messages.
+std::string shown(const YamlNode& node) {
+  if (node.kind != YamlNode::Kind::kScalar) return std::string(detail::describe(node.kind));
+  if (!node.plain) return "\"" + shorten(node.text) + "\"";
+  return shorten(node.text);
+}
+
+std::string join_path(std::string_view parent, std::string_view child) {
+  if (parent.empty()) return std::string(child);
+  return std::string(parent) + "." + std::string(child);
+}
+
+std::string list_of(const std::vector<std::string>& names) {
+  std::string out;
+  for (const std::string& n : names) out += (out.empty() ? "" : ", ") + n;
+  return out;
+}
+
+// ---- scalar syntax (YAML 1.2 core schema, decimal only) ------------------------------------
+
+bool all_digits(std::string_view s) {
+  return !s.empty() && std::all_of(s.begin(), s.end(), [](char c) { return c >= '0' && c <= '9'; });
+}
+
+/// `[-+]?(\.[0-9]+|[0-9]+(\.[0-9]*)?)([eE][-+]?[0-9]+)?`
+bool is_decimal_number(std::string_view s) {
+  if (!s.empty() && (s[0] == '+' || s[0] == '-')) s.remove_prefix(1);
+  const std::size_t e = s.find_first_of("eE");
+  std::string_view mantissa = s.substr(0, e);
+  if (e != std::string_view::npos) {
+    std::string_view exponent = s.substr(e + 1);
+    if (!exponent.empty() && (exponent[0] == '+' || exponent[0] == '-')) exponent.remove_prefix(1);
+    if (!all_digits(exponent)) return false;
+  }
+  const std::size_t dot = mantissa.find('.');
+  if (dot == std::string_view::npos) return all_digits(mantissa);
+  const std::string_view whole = mantissa.substr(0, dot);
+  const std::string_view frac = mantissa.substr(dot + 1);
+  if (whole.empty()) return all_digits(frac);
+  return all_digits(whole) && (frac.empty() || all_digits(frac));
+}
+
+bool is_non_finite_spelling(std::string_view s) {
+  std::string l(s);
+  for (char& c : l) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  if (!l.empty() && (l[0] == '+' || l[0] == '-')) l.erase(0, 1);
+  return l == ".inf" || l == ".nan" || l == "inf" || l == "nan" || l == "infinity";
+}
+
+enum class NumberStatus : std::uint8_t { kOk, kNotNumber, kNonFinite, kUnrepresentable };
+
+NumberStatus parse_real(std::string_view s, double& out) {
+  if (is_non_finite_spelling(s)) return NumberStatus::kNonFinite;
+  if (!is_decimal_number(s)) return NumberStatus::kNotNumber;
+  if (s[0] == '+') s.remove_prefix(1);
+  const auto r = std::from_chars(s.data(), s.data() + s.size(), out);
+  if (r.ec == std::errc::result_out_of_range) return NumberStatus::kUnrepresentable;
+  if (r.ec != std::errc() || r.ptr != s.data() + s.size()) return NumberStatus::kNotNumber;
+  return std::isfinite(out) ? NumberStatus::kOk : NumberStatus::kNonFinite;
+}
+
+template <class T>
+NumberStatus parse_integer(std::string_view s, T& out) {
+  std::string_view digits = s;
+  if (!digits.empty() && (digits[0] == '+' || digits[0] == '-')) digits.remove_prefix(1);
+  if (!all_digits(digits)) return NumberStatus::kNotNumber;
+  if (s[0] == '+') s.remove_prefix(1);
+  const auto r = std::from_chars(s.data(), s.data() + s.size(), out);
+  if (r.ec == std::errc::result_out_of_range) return NumberStatus::kUnrepresentable;
+  if (r.ec != std::errc() || r.ptr != s.data() + s.size()) return NumberStatus::kNotNumber;
+  return NumberStatus::kOk;
+}
+
+bool in_range(double v, const detail::RealRange& g) {
+  if (g.sign_only) return v == 1.0 || v == -1.0;
+  const bool lo = g.min_open ? v > g.min : v >= g.min;
+  const bool hi = g.max_open ? v < g.max : v <= g.max;
+  return lo && hi;
+}
+
+// ---- the builder: defaults, then layers applied in order -----------------------------------
+
+class Builder {
+ public:
+  Config config;
+
+  /// Applies one parsed document (a preset or a file). The top-level `preset` key has already
+  /// chosen the base layer, so it is skipped here.
+  void apply_document(const YamlNode& root, const Source& source, Layer layer) {
+    if (root.kind == YamlNode::Kind::kNull) return;
+    if (root.kind != YamlNode::Kind::kMap) {
+      throw ConfigError(
+          "the top level must be a mapping of keys (" + list_of(detail::children_of("")) +
+          "), not " + std::string(detail::describe(root.kind)) + " (" + source.at(root.line) + ")");
+    }
+    Context ctx{source, layer, {}};
+    for (std::size_t i = 0; i < root.map_size(); ++i) {
+      if (root.key(i).text == "preset") continue;
+      apply(root.key(i).text, root.key(i).line, root.value(i), ctx);
+    }
+  }
+
+  /// Applies one `--set key.path=value`.
+  void apply_override(std::string_view assignment) {
+    const Source source{"--set " + shorten(assignment), false};
+    const std::size_t eq = assignment.find('=');
+    if (eq == std::string_view::npos) {
+      throw ConfigError("expected key.path=value, e.g. loop.period_ms=10 (" + source.name + ")");
+    }
+    const std::string key = trim(assignment.substr(0, eq));
+    if (key.empty()) {
+      throw ConfigError("the key before '=' is empty (" + source.name + ")");
+    }
+    if (key == "preset") {
+      throw ConfigError(
+          "preset selects the base layer and cannot be changed by --set; use "
+          "--preset (" +
+          source.name + ")");
+    }
+    const YamlNode value = detail::parse_yaml(assignment.substr(eq + 1), source);
+    Context ctx{source, Layer::kOverride, {}};
+    apply(key, 0, value, ctx);
+  }
+
+  /// Where the value at `path` came from: its own origin or that of the nearest enclosing path
+  /// that was set as a whole (a replaced list).
+  [[nodiscard]] Origin origin_of(std::string_view path) const {
+    std::string p(path);
+    while (true) {
+      if (const auto it = origins_.find(p); it != origins_.end()) return it->second;
+      const std::size_t dot = p.rfind('.');
+      if (dot == std::string::npos) return {};
+      p.resize(dot);
+    }
+  }
+
+ private:
+  struct Context {
+    const Source& source;
+    Layer layer;
+    std::vector<std::pair<std::string, int>> seen;  ///< paths this source set, with lines
+  };
+
+  static std::string trim(std::string_view s) {
+    while (!s.empty() && (s.front() == ' ' || s.front() == '\t')) s.remove_prefix(1);
+    while (!s.empty() && (s.back() == ' ' || s.back() == '\t')) s.remove_suffix(1);
+    return std::string(s);
+  }
+
+  [[noreturn]] static void fail(const std::string& message, const Source& source, int line) {
+    throw ConfigError(message + " (" + source.at(line) + ")");
+  }
+
+  /// One source may set a value once: a path may not repeat, nor overlap a list set as a whole.
+  void claim(const std::string& path, int line, Context& ctx) {
+    for (const auto& [other, other_line] : ctx.seen) {
+      const bool overlap =
+          other == path ||
+          (other.size() < path.size() && path.starts_with(other) && path[other.size()] == '.') ||
+          (path.size() < other.size() && other.starts_with(path) && other[path.size()] == '.');
+      if (overlap) {
+        fail(path + " is set twice" +
+                 (other == path ? std::string() : " (as part of " + other + " and " + path + ")") +
+                 "; first at line " + std::to_string(other_line),
+             ctx.source, line);
+      }
+    }
+    if (ctx.source.has_lines) ctx.seen.emplace_back(path, line);
+  }
+
+  void record(const std::string& path, int line, const Context& ctx) {
+    origins_[path] = Origin{ctx.layer, ctx.source.at(line)};
+  }
+
+  /// `key_line` is the line of the key naming `path` (0 for --set).
+  void apply(const std::string& path, int key_line, const YamlNode& node, Context& ctx) {
+    if (const ConfigField* field = detail::find_field(path)) {
+      claim(path, key_line, ctx);
+      if (const auto* list = std::get_if<detail::SiteListRef<Config>>(&field->ref)) {
+        replace_sites(*field, *list, path, node, ctx);
+      } else {
+        assign(config, *field, path, node, ctx.source);
+        record(path, node.line, ctx);
+      }
+      return;
+    }
+    if (detail::is_section(path)) {
+      if (node.kind == YamlNode::Kind::kNull) return;  // a section with every key commented out
+      if (node.kind != YamlNode::Kind::kMap) {
+        fail(path + " must be a mapping of its keys (" + list_of(detail::children_of(path)) +
+                 "), not " + std::string(detail::describe(node.kind)),
+             ctx.source, node.line);
+      }
+      for (std::size_t i = 0; i < node.map_size(); ++i) {
+        apply(join_path(path, node.key(i).text), node.key(i).line, node.value(i), ctx);
+      }
+      return;
+    }
+    for (const ConfigField& field : detail::config_fields()) {
+      const auto* list = std::get_if<detail::SiteListRef<Config>>(&field.ref);
+      if (list != nullptr && path.size() > field.path.size() && path.starts_with(field.path) &&
+          path[field.path.size()] == '.') {
+        apply_element(field, *list, path, key_line, node, ctx);
+        return;
+      }
+    }
+    fail(unknown_key_message(path), ctx.source, key_line);
+  }
+
+  /// `plant.pzt.sites.<i>` or `plant.pzt.sites.<i>.<key>`: edits one existing element.
+  void apply_element(const ConfigField& field, const detail::SiteListRef<Config>& list,
+                     const std::string& path, int key_line, const YamlNode& node, Context& ctx) {
+    std::string_view rest = std::string_view(path).substr(field.path.size() + 1);
+    const std::string_view index_text = rest.substr(0, rest.find('.'));
+    std::vector<hal::PztSite>& sites = list.ref(config);
+    std::size_t index = 0;
+    if (!all_digits(index_text) || index_text.size() > 6) {
+      fail("unknown key " + shorten(path) + ": elements of " + std::string(field.path) +
+               " are addressed by index, e.g. " + std::string(field.path) + ".0.start_m",
+           ctx.source, key_line);
+    }
+    std::from_chars(index_text.data(), index_text.data() + index_text.size(), index);
+    if (index >= sites.size()) {
+      fail(std::string(field.path) + "." + std::string(index_text) + ": there is no such site (" +
+               std::string(field.path) + " has " + std::to_string(sites.size()) +
+               " sites); to add sites, set the whole list",
+           ctx.source, key_line);
+    }
+    const std::string element = std::string(field.path) + "." + std::string(index_text);
+    rest.remove_prefix(index_text.size());
+    if (rest.empty()) {
+      if (node.kind != YamlNode::Kind::kMap) {
+        fail(element + " must be a mapping of " + site_keys() + ", not " +
+                 std::string(detail::describe(node.kind)),
+             ctx.source, node.line);
+      }
+      for (std::size_t i = 0; i < node.map_size(); ++i) {
+        apply_site_key(sites[index], element, node.key(i), node.value(i), ctx);
+      }
+      return;
+    }
+    YamlNode key;
+    key.kind = YamlNode::Kind::kScalar;
+    key.text = std::string(rest.substr(1));
+    key.line = key_line;
+    apply_site_key(sites[index], element, key, node, ctx);
+  }
+
+  void apply_site_key(hal::PztSite& site, const std::string& element, const YamlNode& key,
+                      const YamlNode& value, Context& ctx) {
+    const std::string path = element + "." + key.text;
+    const SiteField* sub = find_site_field(key.text);
+    if (sub == nullptr) fail(unknown_site_key_message(element, key.text), ctx.source, key.line);
+    claim(path, key.line, ctx);
+    assign(site, *sub, path, value, ctx.source);
+    record(path, value.line, ctx);
+  }
+
+  void replace_sites(const ConfigField& field, const detail::SiteListRef<Config>& list,
+                     const std::string& path, const YamlNode& node, Context& ctx) {
+    if (node.kind != YamlNode::Kind::kSequence) {
+      fail(path + " (" + shown(node) + ") must be " + detail::expected(field) +
+               (node.kind == YamlNode::Kind::kNull ? "; write [] for no sites" : ""),
+           ctx.source, node.line);
+    }
+    if (node.items.size() > list.max_items) {
+      fail(path + " has " + std::to_string(node.items.size()) + " sites; at most " +
+               std::to_string(list.max_items) + " are accepted",
+           ctx.source, node.line);
+    }
+    std::vector<hal::PztSite> sites(node.items.size());
+    std::vector<std::pair<std::string, int>> lines;
+    for (std::size_t i = 0; i < node.items.size(); ++i) {
+      const YamlNode& item = node.items[i];
+      const std::string element = path + "." + std::to_string(i);
+      lines.emplace_back(element, item.line);
+      if (item.kind != YamlNode::Kind::kMap) {
+        fail(element + " must be a mapping of " + site_keys() + ", not " +
+                 std::string(detail::describe(item.kind)),
+             ctx.source, item.line);
+      }
+      for (std::size_t k = 0; k < item.map_size(); ++k) {
+        const SiteField* sub = find_site_field(item.key(k).text);
+        if (sub == nullptr) {
+          fail(unknown_site_key_message(element, item.key(k).text), ctx.source, item.key(k).line);
+        }
+        const std::string sub_path = element + "." + item.key(k).text;
+        assign(sites[i], *sub, sub_path, item.value(k), ctx.source);
+        lines.emplace_back(sub_path, item.value(k).line);
+      }
+      // Every key of a new element is required: silently filling in a struct default for a
+      // forgotten key would put a film where nobody wrote one.
+      for (const SiteField& sub : detail::site_fields()) {
+        bool present = false;
+        for (std::size_t k = 0; k < item.map_size(); ++k) present |= item.key(k).text == sub.path;
+        if (!present) {
+          fail(element + "." + std::string(sub.path) + " is missing: expected " +
+                   detail::expected(sub) + " (each site needs " + site_keys() + ")",
+               ctx.source, item.line);
+        }
+      }
+    }
+    list.ref(config) = std::move(sites);
+    const std::string prefix = path + ".";
+    for (auto it = origins_.begin(); it != origins_.end();) {
+      it = it->first.starts_with(prefix) ? origins_.erase(it) : std::next(it);
+    }
+    record(path, node.line, ctx);
+    for (const auto& [sub_path, line] : lines) record(sub_path, line, ctx);
+  }
+
+  static const SiteField* find_site_field(std::string_view name) {
+    for (const SiteField& s : detail::site_fields()) {
+      if (s.path == name) return &s;
+    }
+    return nullptr;
+  }
+
+  static std::string site_keys() {
+    std::string out;
+    for (const SiteField& s : detail::site_fields()) {
+      out += (out.empty() ? "" : ", ") + std::string(s.path);
+    }
+    return out;
+  }
+
+  static std::string unknown_site_key_message(const std::string& element, std::string_view name) {
+    std::vector<std::string> names;
+    for (const SiteField& s : detail::site_fields()) names.emplace_back(s.path);
+    const std::string best = detail::closest(name, names);
+    return "unknown key " + element + "." + shorten(name) +
+           (best.empty() ? "; a site has " + site_keys()
+                         : ", did you mean " + element + "." + best + "?");
+  }
+
+  /// Suggests, in order: a close sibling, the same key name in another section, the closest
+  /// full path; else lists the keys of the deepest valid section.
+  static std::string unknown_key_message(const std::string& path) {
+    const std::string shown_path = shorten(path);
+    const std::size_t dot = path.rfind('.');
+    const std::string parent = dot == std::string::npos ? "" : path.substr(0, dot);
+    const std::string name = dot == std::string::npos ? path : path.substr(dot + 1);
+    std::string suggestion;
+    if (detail::is_section(parent)) {
+      const std::string best = detail::closest(name, detail::children_of(parent));
+      if (!best.empty()) suggestion = join_path(parent, best);
+    }
+    std::vector<std::string> all;
+    for (const ConfigField& f : detail::config_fields()) {
+      const std::string_view p = f.path;
+      for (std::size_t d = p.find('.'); d != std::string_view::npos; d = p.find('.', d + 1)) {
+        const std::string section(p.substr(0, d));
+        if (std::find(all.begin(), all.end(), section) == all.end()) all.push_back(section);
+      }
+      all.emplace_back(p);
+    }
+    if (suggestion.empty()) {
+      std::vector<std::string> same_name;
+      for (const std::string& p : all) {
+        const std::size_t d = p.rfind('.');
+        if ((d == std::string::npos ? p : p.substr(d + 1)) == name) same_name.push_back(p);
+      }
+      if (same_name.size() == 1) suggestion = same_name.front();
+    }
+    if (suggestion.empty()) suggestion = detail::closest(path, all);
+    if (!suggestion.empty()) {
+      return "unknown key " + shown_path + ", did you mean " + suggestion + "?";
+    }
+    std::string section = parent;
+    while (!detail::is_section(section)) {
+      const std::size_t d = section.rfind('.');
+      section = d == std::string::npos ? "" : section.substr(0, d);
+    }
+    return "unknown key " + shown_path + "; keys " +
+           (section.empty() ? std::string("at the top level") : "under " + section) + ": " +
+           list_of(detail::children_of(section));
+  }
+
+  /// Parses `node` into the field, checking type and range.
+  template <class Root>
+  static void assign(Root& root, const Field<Root>& field, const std::string& path,
+                     const YamlNode& node, const Source& source) {
+    const int line = node.line;
+    const auto must_be = [&](const std::string& what) {
+      fail(path + " (" + shown(node) + ") must be " + what, source, line);
+    };
+    if (node.kind == YamlNode::Kind::kNull) {
+      fail(path + " has no value: expected " + detail::expected(field), source, line);
+    }
+    if (node.kind != YamlNode::Kind::kScalar) must_be(detail::expected(field));
+    const std::string& text = node.text;
+    const std::string unit = field.unit.empty() ? "" : " [" + std::string(field.unit) + "]";
+    const bool quoted_ok = std::holds_alternative<detail::StringRef<Root>>(field.ref) ||
+                           std::holds_alternative<detail::EnumRef<Root>>(field.ref);
+    if (!node.plain && !quoted_ok) must_be(detail::expected(field) + ", not a quoted string");
+
+    std::visit(Overload{
+                   [&](const detail::RealRef<Root>& r) {
+                     double v = 0.0;
+                     switch (parse_real(text, v)) {
+                       case NumberStatus::kOk:
+                         break;
+                       case NumberStatus::kNonFinite:
+                         must_be(detail::expected(field) + ", not NaN or infinite");
+                         break;
+                       case NumberStatus::kUnrepresentable:
+                         must_be(detail::expected(field) + " (it is beyond the range of a double)");
+                         break;
+                       case NumberStatus::kNotNumber:
+                         must_be(detail::expected(field));
+                         break;
+                     }
+                     if (!in_range(v, r.range)) must_be(detail::range_text(field) + unit);
+                     r.ref(root) = v;
+                   },
+                   [&](const detail::IntRef<Root>& r) {
+                     std::int64_t v = 0;
+                     const NumberStatus s = parse_integer(text, v);
+                     if (s == NumberStatus::kNotNumber) must_be(detail::expected(field));
+                     if (s != NumberStatus::kOk || v < r.range.min || v > r.range.max) {
+                       must_be(detail::range_text(field) + unit);
+                     }
+                     r.ref(root) = static_cast<int>(v);
+                   },
+                   [&](const detail::U64Ref<Root>& r) {
+                     std::uint64_t v = 0;
+                     if (text.starts_with('-') || parse_integer(text, v) != NumberStatus::kOk) {
+                       must_be(detail::expected(field));
+                     }
+                     r.ref(root) = v;
+                   },
+                   [&](const detail::BoolRef<Root>& r) {
+                     if (text == "true" || text == "True" || text == "TRUE") {
+                       r.ref(root) = true;
+                     } else if (text == "false" || text == "False" || text == "FALSE") {
+                       r.ref(root) = false;
+                     } else {
+                       must_be(detail::expected(field));
+                     }
+                   },
+                   [&](const detail::StringRef<Root>& r) {
+                     if (r.choices != nullptr) {
+                       const detail::Choices choices = r.choices();
+                       if (std::find(choices.begin(), choices.end(), text) == choices.end()) {
+                         must_be(detail::expected(field) + suggest_choice(text, choices));
+                       }
+                     } else if (text.empty() && !r.allow_empty) {
+                       must_be(detail::expected(field));
+                     }
+                     r.ref(root) = text;
+                   },
+                   [&](const detail::EnumRef<Root>& r) {
+                     const auto it = std::find(r.names.begin(), r.names.end(), text);
+                     if (it == r.names.end()) {
+                       must_be(detail::expected(field) + suggest_choice(text, r.names));
+                     }
+                     r.set(root, static_cast<int>(it - r.names.begin()));
+                   },
+                   [&](const detail::SiteListRef<Root>&) { must_be(detail::expected(field)); },
+               },
+               field.ref);
+  }
+
+  static std::string suggest_choice(std::string_view text, detail::Choices choices) {
+    const std::vector<std::string> names(choices.begin(), choices.end());
+    const std::string best = detail::closest(text, names);
+    return best.empty() ? "" : "; did you mean " + best + "?";
+  }
+
+  std::map<std::string, Origin, std::less<>> origins_;
+};
+
+// ---- cross-field validation -----------------------------------------------------------------
+
+/// Checks that involve more than one key. Each message names the keys and their values; the
+/// location is that of the most recently layered key involved (the likely cause).
+class Validator {
+ public:
+  Validator(const Config& c, const Builder& b) : c_(c), b_(b) {}
+
+  void run() const {
+    const double period = c_.loop.period_ms;
+    const double sub = c_.sim.substep_ms;
+    if (sub > period) {
+      fail({"sim.substep_ms", "loop.period_ms"},
+           "sim.substep_ms (" + num(sub) + ") must be <= loop.period_ms (" + num(period) + ")");
+    }
+    // Decimal periods (0.1 ms) are not exact in binary: allow a relative rounding error.
+    constexpr double kWholeTolerance = 1e-9;
+    const double steps = period / sub;
+    if (std::abs(steps - std::round(steps)) > kWholeTolerance * steps) {
+      fail({"sim.substep_ms", "loop.period_ms"},
+           "sim.substep_ms (" + num(sub) + ") must divide loop.period_ms (" + num(period) +
+               ") into whole sub-steps (it gives " + derived(steps) + ")");
+    }
+    const double model_samples = c_.controller.model_length_s * 1000.0 / period;
+    if (model_samples < 2.0) {
+      fail({"controller.model_length_s", "loop.period_ms"},
+           "controller.model_length_s (" + num(c_.controller.model_length_s) +
+               ") must hold at least 2 samples of loop.period_ms (" + num(period) + ")");
+    }
+
+    check_geometry();
+    check_daq();
+
+    const auto& mh = c_.controller.move_horizon;
+    const auto& ph = c_.controller.prediction_horizon;
+    le_int("controller.move_horizon.motor", mh.motor, "controller.prediction_horizon.theta",
+           ph.theta);
+    le_int("controller.move_horizon.pzt", mh.pzt, "controller.prediction_horizon.vibration",
+           ph.vibration);
+
+    const auto& k = c_.controller.constraints;
+    if (!(k.theta_min_deg < k.theta_max_deg)) {
+      fail({"controller.constraints.theta_min_deg", "controller.constraints.theta_max_deg"},
+           "controller.constraints.theta_min_deg (" + num(k.theta_min_deg) +
+               ") must be < controller.constraints.theta_max_deg (" + num(k.theta_max_deg) + ")");
+    }
+    const double sp = c_.motion.setpoint_deg;
+    if (k.enabled && (sp < k.theta_min_deg || sp > k.theta_max_deg)) {
+      fail({"motion.setpoint_deg", "controller.constraints.theta_min_deg",
+            "controller.constraints.theta_max_deg", "controller.constraints.enabled"},
+           "motion.setpoint_deg (" + num(sp) +
+               ") must lie within controller.constraints.theta_min_deg..theta_max_deg (" +
+               num(k.theta_min_deg) + ".." + num(k.theta_max_deg) +
+               ") while controller.constraints.enabled is true");
+    }
+    const double theta_limit = c_.supervisor.theta_limit_deg;
+    if (!(std::abs(sp) < theta_limit)) {
+      fail({"motion.setpoint_deg", "supervisor.theta_limit_deg"},
+           "|motion.setpoint_deg| (" + num(std::abs(sp)) +
+               ") must be < supervisor.theta_limit_deg (" + num(theta_limit) + ")");
+    }
+    const auto& id = c_.identification;
+    le_real("identification.travel_limit_deg", id.travel_limit_deg, "supervisor.theta_limit_deg",
+            theta_limit);
+    le_real("identification.motor_amplitude_v", id.motor_amplitude_v, "amplifiers.motor.limit_v",
+            c_.amplifiers.motor.limit_v);
+    le_real("identification.pzt_amplitude_v", id.pzt_amplitude_v, "amplifiers.pzt.limit_v",
+            c_.amplifiers.pzt.limit_v);
+  }
+
+ private:
+  /// A value as the user wrote it (exact).
+  static std::string num(double v) { return detail::format_real(v); }
+  /// A computed value (a sum, a ratio): 15 digits hide the rounding of the arithmetic.
+  static std::string derived(double v) {
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.15g", v);
+    return buf;
+  }
+
+  [[noreturn]] void fail(std::initializer_list<std::string_view> keys,
+                         const std::string& message) const {
+    Origin blamed;
+    bool first = true;
+    for (const std::string_view key : keys) {
+      Origin o = b_.origin_of(key);
+      if (first || o.layer > blamed.layer) blamed = std::move(o);
+      first = false;
+    }
+    throw ConfigError(message + " (" + (blamed.where.empty() ? "built-in default" : blamed.where) +
+                      ")");
+  }
+
+  void le_int(std::string_view a, int va, std::string_view b, int vb) const {
+    if (va > vb) {
+      fail({a, b}, std::string(a) + " (" + std::to_string(va) + ") must be <= " + std::string(b) +
+                       " (" + std::to_string(vb) + ")");
+    }
+  }
+
+  void le_real(std::string_view a, double va, std::string_view b, double vb) const {
+    if (va > vb) {
+      fail({a, b}, std::string(a) + " (" + num(va) + ") must be <= " + std::string(b) + " (" +
+                       num(vb) + ")");
+    }
+  }
+
+  void check_geometry() const {
+    const double length = c_.plant.beam.length_m;
+    const auto& sites = c_.plant.pzt.sites;
+    for (std::size_t i = 0; i < sites.size(); ++i) {
+      const std::string key = "plant.pzt.sites." + std::to_string(i);
+      const double end = sites[i].start_m + sites[i].length_m;
+      if (end > length) {
+        fail({key + ".start_m", key + ".length_m", "plant.beam.length_m"},
+             key + ".start_m + length_m (" + derived(end) + ") must be <= plant.beam.length_m (" +
+                 num(length) + ")");
+      }
+    }
+    // Films of different sites cannot occupy the same stretch of beam.
+    std::vector<std::size_t> order(sites.size());
+    std::iota(order.begin(), order.end(), std::size_t{0});
+    std::sort(order.begin(), order.end(),
+              [&](std::size_t a, std::size_t b) { return sites[a].start_m < sites[b].start_m; });
+    for (std::size_t n = 1; n < order.size(); ++n) {
+      const hal::PztSite& prev = sites[order[n - 1]];
+      const hal::PztSite& next = sites[order[n]];
+      if (next.start_m < prev.start_m + prev.length_m) {
+        const std::string a = "plant.pzt.sites." + std::to_string(order[n]);
+        const std::string b = "plant.pzt.sites." + std::to_string(order[n - 1]);
+        fail({a + ".start_m", b + ".start_m", b + ".length_m"},
+             a + " ([" + num(next.start_m) + ", " + derived(next.start_m + next.length_m) +
+                 "] m) overlaps " + b + " ([" + num(prev.start_m) + ", " +
+                 derived(prev.start_m + prev.length_m) + "] m)");
+      }
+    }
+    // The sensor not selected is one --set plant.vibration_sensor away: keep it valid too.
+    const auto& f = c_.plant.pvdf;
+    if (!(f.start_m < f.end_m)) {
+      const std::string message = "plant.pvdf.start_m (" + num(f.start_m) +
+                                  ") must be < plant.pvdf.end_m (" + num(f.end_m) + ")";
+      fail({"plant.pvdf.start_m", "plant.pvdf.end_m"}, message);
+    }
+    le_real("plant.pvdf.end_m", f.end_m, "plant.beam.length_m", length);
+    le_real("plant.strain_gauge.station_m", c_.plant.strain_gauge.station_m, "plant.beam.length_m",
+            length);
+  }
+
+  void check_daq() const {
+    const std::pair<std::string_view, const hal::AnalogChannel*> channels[] = {
+        {"daq.theta_in", &c_.daq.theta_in},
+        {"daq.strain_in", &c_.daq.strain_in},
+        {"daq.motor_out", &c_.daq.motor_out},
+        {"daq.pzt_out", &c_.daq.pzt_out},
+    };
+    for (const auto& [name, ch] : channels) {
+      if (!(ch->min_v < ch->max_v)) {
+        const std::string lo = std::string(name) + ".min_v";
+        const std::string hi = std::string(name) + ".max_v";
+        fail({lo, hi},
+             lo + " (" + num(ch->min_v) + ") must be < " + hi + " (" + num(ch->max_v) + ")");
+      }
+    }
+    // Inputs share the analog-input subdevice and outputs the analog-output one.
+    for (const auto& [a, b] : {std::pair{0, 1}, std::pair{2, 3}}) {
+      if (channels[a].second->channel == channels[b].second->channel) {
+        const std::string ka = std::string(channels[b].first) + ".channel";
+        const std::string kb = std::string(channels[a].first) + ".channel";
+        fail({ka, kb}, ka + " (" + std::to_string(channels[b].second->channel) +
+                           ") must differ from " + kb + " (" +
+                           std::to_string(channels[a].second->channel) + ")");
+      }
+    }
+    if (c_.daq.ideal && c_.daq.backend != "sim") {
+      fail({"daq.ideal", "daq.backend"},
+           "daq.ideal (true) is a sim-only model and requires daq.backend sim, not " +
+               c_.daq.backend);
+    }
+  }
+
+  const Config& c_;
+  const Builder& b_;
+};
+
+const detail::BuiltinPreset* find_preset(std::string_view name) {
+  for (const detail::BuiltinPreset& p : detail::builtin_presets()) {
+    if (p.name == name) return &p;
+  }
+  return nullptr;
+}
+
+std::string unknown_preset(std::string_view name) {
+  const std::vector<std::string> names = preset_names();
+  const std::string best = detail::closest(name, names);
+  return "unknown preset " + shorten(name) + (best.empty() ? "" : ", did you mean " + best + "?") +
+         " (built-in presets: " + list_of(names) + ")";
+}
+
+/// The `preset:` of a parsed file, validated like any key; empty if the file names none.
+std::string preset_named_in(const YamlNode& root, const Source& source) {
+  if (root.kind != YamlNode::Kind::kMap) return "";
+  for (std::size_t i = 0; i < root.map_size(); ++i) {
+    if (root.key(i).text != "preset") continue;
+    const YamlNode& v = root.value(i);
+    if (v.kind != YamlNode::Kind::kScalar) {
+      throw ConfigError("preset (" + shown(v) + ") must be one of " + list_of(preset_names()) +
+                        " (" + source.at(v.line) + ")");
+    }
+    if (find_preset(v.text) == nullptr) {
+      throw ConfigError("preset: " + unknown_preset(v.text) + " (" + source.at(v.line) + ")");
+    }
+    return v.text;
+  }
+  return "";
+}
+
+}  // namespace
+
+std::vector<std::string> preset_names() {
+  std::vector<std::string> names;
+  for (const detail::BuiltinPreset& p : detail::builtin_presets()) names.emplace_back(p.name);
+  return names;
+}
+
+Config load(const LoadRequest& request) {
+  std::optional<YamlNode> file_root;
+  const Source file_source{request.config_file, true};
+  std::string file_preset;
+  if (!request.config_file.empty()) {
+    const std::string text = detail::read_config_file(request.config_file);
+    file_root = detail::parse_yaml(text, file_source);
+    file_preset = preset_named_in(*file_root, file_source);
+  }
+
+  std::string preset_name(kDefaultPreset);
+  if (!request.preset.empty()) {
+    if (find_preset(request.preset) == nullptr) {
+      throw ConfigError(unknown_preset(request.preset) + " (--preset)");
+    }
+    preset_name = request.preset;
+  } else if (!file_preset.empty()) {
+    preset_name = file_preset;
+  }
+  const detail::BuiltinPreset* preset = find_preset(preset_name);
+  if (preset == nullptr) throw ConfigError(unknown_preset(preset_name));
+
+  Builder builder;
+  const Source preset_source{"built-in preset " + std::string(preset->file), true};
+  const YamlNode preset_root = detail::parse_yaml(preset->text, preset_source);
+  const std::string self = preset_named_in(preset_root, preset_source);
+  if (!self.empty() && self != preset->name) {
+    throw ConfigError("built-in preset " + std::string(preset->file) + " names preset " + self +
+                      " instead of itself");
+  }
+  builder.apply_document(preset_root, preset_source, Layer::kPreset);
+  if (file_root) builder.apply_document(*file_root, file_source, Layer::kFile);
+  for (const std::string& assignment : request.overrides) builder.apply_override(assignment);
+  builder.config.preset = preset_name;
+
+  Validator(builder.config, builder).run();
+  return builder.config;
+}
+
+std::string to_yaml(const Config& config) {
+  Config c = config;
+  std::string out =
+      "# flexctl configuration: every key with its effective value (`flexctl config show`).\n"
+      "# Values start from the built-in preset named below; a rig file needs only the keys it\n"
+      "# changes. Comments give the meaning, the unit in brackets and the accepted values.\n";
+  const auto comment = [](const auto& field) {
+    std::string text(field.doc);
+    if (!field.unit.empty()) text += " [" + std::string(field.unit) + "]";
+    const std::string range = detail::range_text(field);
+    if (!range.empty()) text += "; " + range;
+    return "  # " + text + "\n";
+  };
+  std::vector<std::string_view> open;  // sections currently open, outermost first
+  for (const ConfigField& field : detail::config_fields()) {
+    std::vector<std::string_view> parts;
+    std::string_view p = field.path;
+    for (std::size_t dot = p.find('.'); dot != std::string_view::npos; dot = p.find('.')) {
+      parts.push_back(p.substr(0, dot));
+      p.remove_prefix(dot + 1);
+    }
+    std::size_t common = 0;
+    while (common < open.size() && common < parts.size() && open[common] == parts[common]) {
+      ++common;
+    }
+    open.resize(common);
+    for (std::size_t k = common; k < parts.size(); ++k) {
+      out += std::string(2 * k, ' ') + std::string(parts[k]) + ":\n";
+      open.push_back(parts[k]);
+    }
+    const std::string indent(2 * parts.size(), ' ');
+    if (const auto* list = std::get_if<detail::SiteListRef<Config>>(&field.ref)) {
+      std::vector<hal::PztSite>& sites = list->ref(c);
+      out += indent + std::string(p) + ":" + (sites.empty() ? " []" : "") + comment(field);
+      for (hal::PztSite& site : sites) {
+        bool first = true;
+        for (const SiteField& sub : detail::site_fields()) {
+          out += indent + (first ? "  - " : "    ") + std::string(sub.path) + ": " +
+                 detail::format_value(site, sub) + comment(sub);
+          first = false;
+        }
+      }
+      continue;
+    }
+    out += indent + std::string(p) + ": " + detail::format_value(c, field) + comment(field);
+  }
+  return out;
+}
+
+}  // namespace flexctl::config
