@@ -9,8 +9,9 @@
 #   PZT AO 1); motor amplifier 2.4 V/V limited to +-24 V and PZT amplifier 20 V/V limited to
 #   +-200 V (DESIGN.md section 7); sensor noise 0.5 mV rms on both inputs, seed 42.
 # - controller: the experiment's horizons P = 30 / 15 and nu = 3 / 2 (paper, section 5); Ts,
-#   sub-step, setpoint, PDT, weights, move suppression, bias correction and model length as in
-#   paper-simulation (DESIGN.md section 3). Constraints are on: per-sample rate limits equal to
+#   sub-step, setpoint, PDT, bias correction and model length as in paper-simulation (DESIGN.md
+#   section 3); the vibration weight and the motor move suppression are tuned for the strain
+#   gauge (see the controller section). Constraints are on: per-sample rate limits equal to
 #   the amplifier limits, soft joint limits -10..100 deg and a soft vibration limit of 9 V, inside
 #   the supervisor's trip levels (120 deg, 9.5 V).
 # - supervisor and identification: the struct defaults.
@@ -60,8 +61,11 @@ controller:
   prediction_horizon: {theta: 30, vibration: 15}
   move_horizon: {motor: 3, pzt: 2}
   pdt: {shape: first_order, theta_tau_s: 2.5, vibration_tau_s: 0}
-  output_weight: {theta: 1, vibration: 1}
-  move_suppression: {motor: 0.1, pzt: 0.1}
+  # The strain-gauge CV is ~100x the PVDF's scale per mm of tip: with Q = 1 on it and the paper's
+  # rho_m = 0.1 the experiment horizons give an unstable MC/MP loop; Q_vib = 0.003 and
+  # rho_m = 2 are the tuning that keeps every scheme stable here (see flexctl simulate).
+  output_weight: {theta: 1, vibration: 0.003}
+  move_suppression: {motor: 2, pzt: 0.1}
   correction: bias
   constraints:
     enabled: true

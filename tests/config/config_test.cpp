@@ -164,8 +164,8 @@ TEST(ConfigPresets, LabRigCarriesDesignSection7) {
   EXPECT_EQ(c.controller.pdt.theta_tau_s, 2.5);
   EXPECT_EQ(c.controller.pdt.vibration_tau_s, 0.0);
   EXPECT_EQ(c.controller.output_weight.theta, 1.0);
-  EXPECT_EQ(c.controller.output_weight.vibration, 1.0);
-  EXPECT_EQ(c.controller.move_suppression.motor, 0.1);
+  EXPECT_EQ(c.controller.output_weight.vibration, 0.003);
+  EXPECT_EQ(c.controller.move_suppression.motor, 2.0);
   EXPECT_EQ(c.controller.move_suppression.pzt, 0.1);
   EXPECT_EQ(c.controller.correction, mpc::Correction::kBias);
   const mpc::ConstraintParams& k = c.controller.constraints;
