@@ -47,10 +47,12 @@ if(NOT FLEXCTL_GIT_REVISION)
 endif()
 
 add_subdirectory(mpc)
+add_subdirectory(identification)
 
 add_subdirectory(hal)
 add_subdirectory(config)
 add_subdirectory(daemon)
+add_subdirectory(systemd)
 
 
 if(FLEXCTL_BUILD_TESTS OR FLEXCTL_BUILD_BENCHMARKS)
