@@ -189,7 +189,7 @@ std::unique_ptr<Scheme> make_scheme(const ControllerParams& params, const PlantS
     std::vector<MvSpec> mv_specs;
     for (const int mv : mvs) mv_specs.push_back(mv_spec(mv));
     l.model = std::make_unique<DmcModel>(std::move(cv_specs), std::move(mv_specs));
-    l.controller = std::make_unique<DmcController>(*l.model);
+    l.controller = std::make_unique<DmcController>(*l.model, params.correction);
     l.cvs = std::move(cvs);
     l.mvs = std::move(mvs);
     l.y = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(l.cvs.size()));

@@ -6,10 +6,15 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/QR>
+#include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <limits>
 #include <random>
 #include <vector>
+
+#include "flexctl/mpc/profile.hpp"
+#include "support/alloc_counter.hpp"
 
 namespace flexctl::mpc {
 namespace {
@@ -167,8 +172,9 @@ TEST(DmcModelTest, FirstMoveEqualsDirectLeastSquaresSolve) {
   }
 }
 
-// The recursive profile (ring, bias, tail rule) against Eq. 29 in direct form:
-// yhat(t+k | t) = y0 + sum_{tau < t} sum_j a_j(t + k - tau) du_j(tau) + sum_{tau <= t} d(tau).
+// The recursive profile (ring, bias, tail rule, deferred far part) against Eq. 29 in direct form:
+// yhat(t+k | t) = y0 + sum_{tau < t} sum_j a_j(t + k - tau) du_j(tau) + sum_{tau <= t} d(tau),
+// at every lead the controller may read (0..max P + 1) of every sample.
 TEST(DmcControllerTest, StoredProfileEqualsDirectFormOfEq29) {
   std::mt19937 rng{42};
   std::normal_distribution<double> n01;
@@ -179,6 +185,7 @@ TEST(DmcControllerTest, StoredProfileEqualsDirectFormOfEq29) {
   const Eigen::Vector2d y0(0.3, -0.1);
   c.reset(y0);
 
+  const Eigen::Index max_lead = 16 + 1;  // longest P + 1
   std::vector<Eigen::Vector2d> moves;
   Eigen::Vector2d d_sum = Eigen::Vector2d::Zero();
   for (int t = 0; t < 400; ++t) {
@@ -186,7 +193,7 @@ TEST(DmcControllerTest, StoredProfileEqualsDirectFormOfEq29) {
     c.correct(y);
     d_sum += c.last_correction();
     for (int i = 0; i < 2; ++i) {
-      for (const Eigen::Index k : {Eigen::Index{0}, Eigen::Index{1}, Eigen::Index{7}, nm - 1, nm}) {
+      for (Eigen::Index k = 0; k <= max_lead; ++k) {
         double direct = y0(i) + d_sum(i);
         for (std::size_t tau = 0; tau < moves.size(); ++tau) {
           const Eigen::Index age = t - static_cast<Eigen::Index>(tau) + k;
@@ -202,6 +209,88 @@ TEST(DmcControllerTest, StoredProfileEqualsDirectFormOfEq29) {
     const Eigen::Vector2d du(n01(rng), n01(rng));
     c.commit(du);
     moves.push_back(du);
+  }
+}
+
+/// One shape of controller for the profile cross-check below.
+struct ProfileShape {
+  int n_cv;
+  int n_mv;
+  Eigen::Index nm;
+  std::vector<int> P;
+};
+
+// PredictedProfiles on its own against the direct form of Eq. 29, over shapes that reach every
+// path of the deferred far part: a model much longer than the window, an Nm that is no multiple of
+// the block, chunks that end short, a window that covers the whole model (nothing deferred), and
+// a reset in the middle of a block, which must drop the far work still pending. Some moves are
+// exactly zero, as a saturated or idle MV gives. No per-sample call may allocate.
+TEST(PredictedProfilesTest, ReadWindowEqualsDirectFormAcrossShapesAndResets) {
+  // Sums of up to ~700 terms of O(10) magnitude: 1e-9 absolute is far above their rounding.
+  constexpr double kTol = 1e-9;
+  ASSERT_TRUE(test::allocation_counter_works());
+  const std::vector<ProfileShape> shapes = {
+      {1, 1, 300, {30}}, {2, 1, 157, {30, 15}}, {2, 2, 40, {10, 16}}, {1, 1, 20, {12}}};
+  std::mt19937 rng{42};
+  std::normal_distribution<double> n01;
+  std::bernoulli_distribution idle(0.2);
+  for (const ProfileShape& shape : shapes) {
+    const auto models = random_models(rng, shape.n_cv, shape.n_mv, shape.nm);
+    const DmcModel m =
+        make_model(models, shape.P, std::vector<int>(static_cast<std::size_t>(shape.n_mv), 1), 0.1);
+    PredictedProfiles prof(m);
+    const int max_p = *std::max_element(shape.P.begin(), shape.P.end());
+    ASSERT_EQ(prof.read_limit(), std::min<Eigen::Index>(max_p + 1, shape.nm));
+
+    const int samples = 2 * static_cast<int>(shape.nm) + 100;
+    const int reset_at = static_cast<int>(shape.nm) + 13;  // not a multiple of the block
+    Eigen::VectorXd y0 = Eigen::VectorXd::Zero(shape.n_cv);
+    Eigen::VectorXd d_sum = Eigen::VectorXd::Zero(shape.n_cv);
+    std::vector<Eigen::VectorXd> moves;
+    Eigen::VectorXd du(shape.n_mv);
+    std::uint64_t allocations = 0;
+    for (int t = 0; t < samples; ++t) {
+      if (t == 0 || t == reset_at) {
+        for (int i = 0; i < shape.n_cv; ++i) y0(i) = n01(rng);
+        const test::AllocationCounter counter;
+        prof.reset(y0);
+        allocations += counter.count();
+        d_sum.setZero();
+        moves.clear();
+      }
+      for (int i = 0; i < shape.n_cv; ++i) {
+        const double d = 0.1 * n01(rng);
+        const test::AllocationCounter counter;
+        prof.add_correction(i, d);
+        allocations += counter.count();
+        d_sum(i) += d;
+      }
+      for (int i = 0; i < shape.n_cv; ++i) {
+        for (Eigen::Index k = 0; k <= prof.read_limit(); ++k) {
+          double direct = y0(i) + d_sum(i);
+          for (std::size_t tau = 0; tau < moves.size(); ++tau) {
+            const Eigen::Index age = static_cast<Eigen::Index>(moves.size() - tau) + k;
+            for (int j = 0; j < shape.n_mv; ++j) {
+              direct += models[static_cast<std::size_t>(i)][static_cast<std::size_t>(j)].a(age) *
+                        moves[tau](j);
+            }
+          }
+          const test::AllocationCounter counter;
+          const double stored = prof.at(i, k);
+          allocations += counter.count();
+          ASSERT_NEAR(stored, direct, kTol)
+              << "Nm " << shape.nm << " t " << t << " cv " << i << " k " << k;
+        }
+      }
+      for (int j = 0; j < shape.n_mv; ++j) du(j) = idle(rng) ? 0.0 : n01(rng);
+      {
+        const test::AllocationCounter counter;
+        prof.commit(du);
+        allocations += counter.count();
+      }
+      moves.push_back(du);
+    }
+    EXPECT_EQ(allocations, 0u) << "Nm " << shape.nm;
   }
 }
 
