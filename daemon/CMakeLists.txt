@@ -13,6 +13,11 @@ add_library(flexctl_daemon
   src/simulate.cpp
   src/plots.cpp
   src/cmd_simulate.cpp
+  src/cmd_model.cpp
+  src/cmd_run.cpp
+  src/cmd_daq_info.cpp
+  src/service.cpp
+  src/cmd_serve.cpp
 )
 add_library(flexctl::daemon ALIAS flexctl_daemon)
 target_include_directories(flexctl_daemon PUBLIC
@@ -21,6 +26,14 @@ target_include_directories(flexctl_daemon PUBLIC
 target_link_libraries(flexctl_daemon
   PUBLIC flexctl::config flexctl::hal flexctl::mpc spdlog::spdlog Threads::Threads
   PRIVATE flexctl_warnings)
+# sd_notify / sd_watchdog_enabled and spdlog's systemd (journal) sink.
+target_link_libraries(flexctl_daemon PRIVATE PkgConfig::SYSTEMD)
+if(FLEXCTL_WITH_COMEDI)
+  target_link_libraries(flexctl_daemon PUBLIC flexctl::hal_comedi)
+  target_compile_definitions(flexctl_daemon PRIVATE FLEXCTL_HAVE_COMEDI=1)
+else()
+  target_compile_definitions(flexctl_daemon PRIVATE FLEXCTL_HAVE_COMEDI=0)
+endif()
 target_compile_definitions(flexctl_daemon PRIVATE
   FLEXCTL_SOURCE_TOOLS_DIR="${PROJECT_SOURCE_DIR}/tools"
   FLEXCTL_INSTALLED_TOOLS_DIR="${CMAKE_INSTALL_FULL_DATADIR}/flexctl/tools")
@@ -29,4 +42,5 @@ add_executable(flexctl src/main.cpp)
 target_link_libraries(flexctl PRIVATE flexctl::daemon CLI11::CLI11 flexctl_warnings)
 install(TARGETS flexctl RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 install(FILES ${PROJECT_SOURCE_DIR}/tools/plot_simulation.py
+  ${PROJECT_SOURCE_DIR}/tools/plot_step_responses.py
   DESTINATION ${CMAKE_INSTALL_DATADIR}/flexctl/tools)

@@ -139,14 +139,13 @@ int cmd_simulate(const config::Config& cfg, const SimulateOptions& opt) {
         if (done >= total) std::fprintf(stderr, "\r\033[K");
       };
     }
-    SimulationResult r = simulate(cfg, plant, models, kind, opt.duration_s, progress);
+    const std::filesystem::path dir(opt.out_dir);
+    const std::string csv =
+        opt.out_dir.empty() ? std::string() : (dir / ("telemetry_" + name + ".csv")).string();
+    SimulationResult r = simulate(cfg, plant, models, kind, opt.duration_s, progress, csv);
     any_fault = any_fault || r.faulted;
-    if (r.faulted) spdlog::error("{}: {}; outputs were set to 0 V", name, r.fault);
-    if (!opt.out_dir.empty()) {
-      const std::filesystem::path dir(opt.out_dir);
-      write_telemetry_csv((dir / ("telemetry_" + name + ".csv")).string(), r, cfg);
-      write_trace_csv((dir / ("trace_" + name + ".csv")).string(), r);
-    }
+    if (r.faulted) spdlog::error("{}: fault {}; outputs were set to 0 V", name, r.fault);
+    if (!opt.out_dir.empty()) write_trace_csv((dir / ("trace_" + name + ".csv")).string(), r);
     r.trace = TruthTrace{};  // the metrics are computed; free the sub-step trace
     r.samples.clear();
     results.push_back(std::move(r));

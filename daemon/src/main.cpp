@@ -15,6 +15,7 @@
 
 #include "flexctl/config/config.hpp"
 #include "flexctl/daemon/commands.hpp"
+#include "flexctl/daemon/rt.hpp"
 #include "flexctl/daemon/version.hpp"
 
 namespace {
@@ -72,6 +73,17 @@ int main(int argc, char** argv) {
   CLI::App* config_show =
       config_cmd->add_subcommand("show", "Print the effective configuration as YAML");
 
+  flexctl::daemon::ModelOptions model_opt;
+  CLI::App* model = app.add_subcommand(
+      "model", "The plant: modal frequencies, poles, PZT and sensor coefficients, static gains");
+  model->add_flag("--json", model_opt.json, "Print one JSON object");
+  model->add_option("--out", model_opt.out_dir,
+                    "Write the open-loop step responses (CSV and figure) to this directory");
+  model->add_option("--step-duration", model_opt.step_duration_s,
+                    "Length of the written step responses [s]")
+      ->check(CLI::Range(0.01, 600.0));
+  model->add_flag("!--no-plots", model_opt.plots, "With --out, skip the figure");
+
   flexctl::daemon::SimulateOptions sim;
   CLI::App* simulate = app.add_subcommand(
       "simulate", "Run schemes on the simulated rig faster than real time; report Table 4");
@@ -84,6 +96,47 @@ int main(int argc, char** argv) {
   simulate->add_flag("--json", sim.json, "Print one JSON object instead of the table");
   simulate->add_option("--out", sim.out_dir, "Write telemetry CSV and figures to this directory");
   simulate->add_flag("!--no-plots", sim.plots, "With --out, skip the figures");
+
+  flexctl::daemon::RunCommandOptions run_opt;
+  CLI::App* run = app.add_subcommand(
+      "run", "Control in real time (SCHED_FIFO loop) on the configured DAQ backend");
+  run->add_option("--scheme", run_opt.scheme, "NC, MC, PC, MP or MIMO")
+      ->check(CLI::IsMember({"NC", "MC", "PC", "MP", "MIMO"}))
+      ->default_val("MP");
+  run->add_option("--backend", run_opt.backend, "sim or comedi (default: daq.backend)")
+      ->check(CLI::IsMember({"sim", "comedi"}));
+  run->add_option("--duration", run_opt.duration_s, "Seconds to run (default: until stopped)")
+      ->check(CLI::Range(0.0, 1e7));
+  run->add_flag("--json", run_opt.json, "Print one JSON object with the loop statistics");
+  run->add_option("--out", run_opt.out_dir, "Directory for telemetry.csv and the fault report");
+
+  std::string safe_backend;
+  CLI::App* safe = app.add_subcommand(
+      "safe-outputs", "Write 0 V to every output from a fresh process (ExecStopPost)");
+  safe->add_option("--backend", safe_backend, "sim or comedi (default: daq.backend)")
+      ->check(CLI::IsMember({"sim", "comedi"}));
+
+  CLI::App* daq_info = app.add_subcommand(
+      "daq-info", "Driver, board, subdevices, channels, ranges and calibration of the DAQ");
+
+  // Service: serve (the daemon) and its clients status / stop.
+  flexctl::daemon::ServeOptions serve_opt;
+  CLI::App* serve = app.add_subcommand(
+      "serve", "Hold the DAQ and run commands from the control socket (systemd service)");
+  serve->add_option("--socket", serve_opt.socket, "Unix socket path")
+      ->default_val(serve_opt.socket);
+  serve->add_option("--backend", serve_opt.backend, "sim or comedi (default: daq.backend)")
+      ->check(CLI::IsMember({"sim", "comedi"}));
+  serve->add_option("--out", serve_opt.out_dir,
+                    "Directory for per-run telemetry (default: $STATE_DIRECTORY/runs)");
+  flexctl::daemon::ClientOptions client_opt;
+  CLI::App* status = app.add_subcommand("status", "Ask the running flexctl serve for its state");
+  status->add_option("--socket", client_opt.socket, "Unix socket path")
+      ->default_val(client_opt.socket);
+  status->add_flag("--json", client_opt.json, "Print the JSON status object");
+  CLI::App* stop = app.add_subcommand("stop", "Stop the run of flexctl serve (outputs to 0 V)");
+  stop->add_option("--socket", client_opt.socket, "Unix socket path")
+      ->default_val(client_opt.socket);
 
   try {
     app.parse(argc, argv);
@@ -99,13 +152,25 @@ int main(int argc, char** argv) {
   }
 
   setup_logging(g.log_level);
+  // --backend is a configuration override like any --set, so it is validated with the rest
+  // (e.g. daq.ideal with comedi) and comes last.
+  for (const std::string* b : {&run_opt.backend, &safe_backend, &serve_opt.backend}) {
+    if (!b->empty()) g.overrides.push_back("daq.backend=" + *b);
+  }
   try {
     const flexctl::config::Config cfg = load_config(g);
     if (config_show->parsed()) {
       std::cout << flexctl::config::to_yaml(cfg);
       return kExitOk;
     }
+    if (model->parsed()) return flexctl::daemon::cmd_model(cfg, model_opt);
     if (simulate->parsed()) return flexctl::daemon::cmd_simulate(cfg, sim);
+    if (run->parsed()) return flexctl::daemon::cmd_run(cfg, run_opt);
+    if (safe->parsed()) return flexctl::daemon::cmd_safe_outputs(cfg);
+    if (daq_info->parsed()) return flexctl::daemon::cmd_daq_info(cfg);
+    if (serve->parsed()) return flexctl::daemon::cmd_serve(cfg, serve_opt);
+    if (status->parsed()) return flexctl::daemon::cmd_status(client_opt);
+    if (stop->parsed()) return flexctl::daemon::cmd_stop(client_opt);
     spdlog::error("no subcommand ran");
     return kExitUsage;
   } catch (const flexctl::config::ConfigError& e) {
@@ -113,6 +178,9 @@ int main(int argc, char** argv) {
     return kExitUsage;
   } catch (const std::invalid_argument& e) {
     spdlog::error("{}", e.what());
+    return kExitUsage;
+  } catch (const flexctl::daemon::rt::RtPolicyError& e) {
+    spdlog::error("real-time policy: {}", e.what());
     return kExitUsage;
   } catch (const std::exception& e) {
     spdlog::error("internal error: {}", e.what());

@@ -1,6 +1,12 @@
 #include "flexctl/daemon/setup.hpp"
 
+#include "flexctl/hal/sim_daq.hpp"
+#if FLEXCTL_HAVE_COMEDI
+#include "flexctl/hal/comedi_daq.hpp"
+#endif
+
 #include <cmath>
+#include <stdexcept>
 #include <numbers>
 
 namespace flexctl::daemon {
@@ -35,6 +41,30 @@ std::unique_ptr<mpc::Scheme> build_scheme(const config::Config& cfg, mpc::Scheme
   mpc::ControllerParams params = cfg.controller;
   params.scheme = kind;
   return mpc::make_scheme(params, models, period_s(cfg), theta_setpoint_v(cfg));
+}
+
+std::unique_ptr<hal::Daq> make_daq(const config::Config& cfg, const hal::BeamModel& plant,
+                                   bool real_time) {
+  if (cfg.daq.backend == "sim") {
+    auto daq = std::make_unique<hal::SimDaq>(plant, cfg.amplifiers, cfg.daq, cfg.sim, period_s(cfg));
+    daq->set_real_time(real_time);
+    return daq;
+  }
+  if (cfg.daq.backend == "comedi") {
+#if FLEXCTL_HAVE_COMEDI
+    try {
+      return std::make_unique<hal::ComediDaq>(cfg.daq, cfg.amplifiers);
+    } catch (const std::runtime_error& e) {
+      // A missing device, a channel or range the board lacks, a calibration file that does not
+      // fit: the configuration does not match the hardware (exit code 2), never a fallback.
+      throw std::invalid_argument(e.what());
+    }
+#else
+    throw std::invalid_argument(
+        "daq.backend is comedi but this flexctl was built without FLEXCTL_WITH_COMEDI");
+#endif
+  }
+  throw std::invalid_argument("daq.backend '" + cfg.daq.backend + "' is not sim or comedi");
 }
 
 }  // namespace flexctl::daemon

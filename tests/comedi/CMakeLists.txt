@@ -64,3 +64,14 @@ flexctl_add_test(comedi_daq_test
   SOURCES comedi_daq_test.cpp ${PROJECT_SOURCE_DIR}/tests/support/alloc_counter.cpp
   LIBS flexctl::hal_comedi fakecomedi_obj PkgConfig::COMEDI
   LABELS comedi)
+
+# flexctl itself on the Comedi backend against the preloaded fake (issue 8): metrics beside the
+# sim backend, faults that must leave the board at 0 V, refusals at start.
+find_package(Python3 REQUIRED COMPONENTS Interpreter)
+foreach(case metrics read_eio write_eio rail missing_device bad_channel)
+  add_test(NAME comedi_e2e_${case}
+    COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/e2e_flexctl.py
+      $<TARGET_FILE:flexctl> "${FAKECOMEDI_PRELOAD}"
+      ${CMAKE_CURRENT_SOURCE_DIR}/fixtures/ni_pcimio_pci-6221_comedi0 ${case})
+  set_tests_properties(comedi_e2e_${case} PROPERTIES LABELS "comedi;e2e" TIMEOUT 300)
+endforeach()

@@ -67,10 +67,11 @@ TEST_F(PaperSimulation, EverySchemeGivesFiniteMovesAndTheUnconstrainedStatus) {
     const daemon::SimulationResult r = run(k, 5.0);
     ASSERT_FALSE(r.faulted) << mpc::to_string(k) << ": " << r.fault;
     for (const auto& s : r.samples) {
-      ASSERT_TRUE(std::isfinite(s.u.v_m_v) && std::isfinite(s.u.v_p_v)) << mpc::to_string(k);
+      ASSERT_TRUE(std::isfinite(s.u_applied[0]) && std::isfinite(s.u_applied[1]))
+          << mpc::to_string(k);
     }
     EXPECT_EQ(r.dmc_status_counts[static_cast<std::size_t>(mpc::DmcStatus::kUnconstrained)],
-              r.samples.size() - 1)
+              r.samples.size())
         << mpc::to_string(k);
   }
 }
@@ -80,12 +81,12 @@ TEST_F(PaperSimulation, EverySchemeGivesFiniteMovesAndTheUnconstrainedStatus) {
 TEST_F(PaperSimulation, MovesActWithoutDelayAndAreHeldForOnePeriod) {
   const daemon::SimulationResult r = run(mpc::SchemeKind::kNC, 0.05);
   ASSERT_GE(r.samples.size(), 3u);
-  ASSERT_GT(std::abs(r.samples[0].u.v_m_v), 0.0);  // the PDT asks for motion at once
+  ASSERT_GT(std::abs(r.samples[0].u_applied[0]), 0.0);  // the PDT asks for motion at once
   const auto substeps = static_cast<std::size_t>(cfg_.loop.period_ms / cfg_.sim.substep_ms);
   // Trace entry 0 is t = 0; entries 1..substeps are the first period, under u(t_0).
   EXPECT_GT(std::abs(r.trace.theta_deg[1]), 0.0);
   for (std::size_t i = 1; i <= substeps; ++i) {
-    EXPECT_EQ(r.trace.v_m_v[i], r.samples[0].u.v_m_v) << i;
+    EXPECT_EQ(r.trace.v_m_v[i], r.samples[0].u_applied[0]) << i;
   }
 }
 

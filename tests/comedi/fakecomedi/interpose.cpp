@@ -369,6 +369,20 @@ void untrack_fd(State& st, FdEntry& e) noexcept {
   release_file(d, f.id);
   d.counters.closes += 1;
   f = OpenFile{};
+  // Out-of-process tests read the AO pins as the last close left them: whatever way the daemon
+  // exits, the board must be left at 0 V.
+  if (const char* log = std::getenv("FAKECOMEDI_AO_LOG"); log != nullptr && *log != '\0') {
+    char line[96];
+    const int n = std::snprintf(line, sizeof line, "close ao0=%.6f ao1=%.6f\n", ao_pin_volts(d, 0),
+                                ao_pin_volts(d, 1));
+    const int fd = real_open()(log, O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
+    if (fd >= 0 && n > 0) {
+      if (::write(fd, line, static_cast<std::size_t>(n)) < 0) {
+        std::fprintf(stderr, "fakecomedi: cannot write FAKECOMEDI_AO_LOG %s\n", log);
+      }
+      real_close()(fd);
+    }
+  }
 }
 
 // A memfd of the node, and a new open file description of it for this open().

@@ -29,4 +29,45 @@ struct SimulateOptions {
 };
 [[nodiscard]] int cmd_simulate(const config::Config& cfg, const SimulateOptions& opt);
 
+/// `flexctl model`: the plant's frequencies, poles, coefficients and static gains.
+struct ModelOptions {
+  bool json = false;              ///< JSON instead of text
+  std::string out_dir;            ///< write step_responses.csv (+ figure) here; empty = none
+  double step_duration_s = 10.0;  ///< length of the written step responses [s]
+  bool plots = true;              ///< with out_dir, plot the step responses
+};
+[[nodiscard]] int cmd_model(const config::Config& cfg, const ModelOptions& opt);
+
+/// `flexctl run`: a scheme in real time on the configured backend.
+struct RunCommandOptions {
+  std::string scheme = "MP";  ///< NC, MC, PC, MP or MIMO
+  std::string backend;        ///< sim or comedi; main() turns it into a daq.backend override
+  double duration_s = 0.0;    ///< [s]; 0 = until SIGINT / SIGTERM or a fault
+  bool json = false;          ///< one JSON object (metrics on sim, loop statistics)
+  std::string out_dir;        ///< telemetry CSV and fault report; empty = a temporary directory
+};
+[[nodiscard]] int cmd_run(const config::Config& cfg, const RunCommandOptions& opt);
+
+/// `flexctl safe-outputs`: 0 V on every output from a fresh process (ExecStopPost).
+[[nodiscard]] int cmd_safe_outputs(const config::Config& cfg);
+
+/// `flexctl daq-info`: driver, board, subdevices, ranges and calibration of the Comedi device.
+[[nodiscard]] int cmd_daq_info(const config::Config& cfg);
+
+/// `flexctl serve`: hold the DAQ and serve the control socket (service.hpp) until SIGTERM.
+struct ServeOptions {
+  std::string socket = "/run/flexctl/flexctl.sock";  ///< Unix stream socket path
+  std::string backend;  ///< sim or comedi; main() turns it into a daq.backend override
+  std::string out_dir;  ///< per-run telemetry directories; empty = $STATE_DIRECTORY/runs, or none
+};
+[[nodiscard]] int cmd_serve(const config::Config& cfg, const ServeOptions& opt);
+
+/// `flexctl status` / `flexctl stop`: clients of a running `serve` (exit 2 when none listens).
+struct ClientOptions {
+  std::string socket = "/run/flexctl/flexctl.sock";  ///< Unix stream socket path
+  bool json = false;                                 ///< status: the JSON object, not a line
+};
+[[nodiscard]] int cmd_status(const ClientOptions& opt);
+[[nodiscard]] int cmd_stop(const ClientOptions& opt);
+
 }  // namespace flexctl::daemon

@@ -1,0 +1,157 @@
+#!/usr/bin/env python3
+"""End-to-end runs of the flexctl binary on the Comedi backend against the preloaded fake board
+(ni-6221 profile wired to the lab-rig beam plant), beside the sim backend.
+
+usage: e2e_flexctl.py FLEXCTL FAKE_PRELOAD CALIBRATION_FILE CASE
+
+CASE is one of: metrics, read_eio, write_eio, rail, missing_device, bad_channel.
+Exit 0 when the case behaves as specified, 1 (with the reason) when not.
+"""
+import csv
+import json
+import os
+import subprocess
+import sys
+import tempfile
+
+LSB_V = 20.0 / 65535.0  # one code of a 16-bit converter on +-10 V
+
+
+def telemetry_rows(path):
+    with open(path) as f:
+        lines = [line for line in f if not line.startswith("#")]
+    return list(csv.DictReader(lines))
+
+
+def run(flexctl, args, env_extra, timeout=120):
+    env = dict(os.environ)
+    env.update(env_extra)
+    return subprocess.run([flexctl] + args, env=env, capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def comedi_env(preload, out_dir, **extra):
+    env = {"LD_PRELOAD": preload, "FAKECOMEDI_BOARD": "ni-6221", "FAKECOMEDI_STEP_MS": "10",
+           "FAKECOMEDI_AO_LOG": os.path.join(out_dir, "ao.log")}
+    env.update(extra)
+    return env
+
+
+def comedi_args(calibration, out_dir, seconds, *more):
+    return ["run", "--backend", "comedi", "--scheme", "MP", "--duration", str(seconds), "--json",
+            "--out", out_dir, "--set", f"daq.calibration_file={calibration}",
+            "--log-level", "warn"] + list(more)
+
+
+def fail(msg):
+    print(f"FAIL: {msg}")
+    return 1
+
+
+def check_zero_at_exit(out_dir, rows, faulted=True):
+    last = rows[-1]
+    # After a fault the faulted sample itself is recorded at 0 V; a clean end zeroes the outputs
+    # after its last sample, which the fake's pins show below.
+    if faulted and (abs(float(last["v_m_v"])) > 0.0 or abs(float(last["v_p_v"])) > 0.0):
+        return f"last telemetry row is not 0 V: v_m {last['v_m_v']} v_p {last['v_p_v']}"
+    with open(os.path.join(out_dir, "ao.log")) as f:
+        closes = [line.split() for line in f if line.startswith("close")]
+    if not closes:
+        return "the fake saw no close of the device"
+    pins = {kv.split("=")[0]: float(kv.split("=")[1]) for kv in closes[-1][1:]}
+    # 0 V falls between two codes (comedi's maxdata denominator): half a code, plus the board's
+    # corrected offset error within one code.
+    if abs(pins["ao0"]) > 1.5 * LSB_V or abs(pins["ao1"]) > 1.5 * LSB_V:
+        return f"the fake's AO pins read {pins} after exit, not 0 V"
+    return None
+
+
+def case_metrics(flexctl, preload, cal, tmp):
+    seconds = 3
+    sim_dir = os.path.join(tmp, "sim")
+    com_dir = os.path.join(tmp, "comedi")
+    os.makedirs(com_dir)
+    quiet = ["--set", "sim.noise.theta_v=0", "--set", "sim.noise.strain_v=0"]
+    s = run(flexctl, ["run", "--backend", "sim", "--scheme", "MP", "--duration", str(seconds),
+                      "--json", "--out", sim_dir, "--log-level", "warn"] + quiet, {})
+    if s.returncode != 0:
+        return fail(f"sim run exited {s.returncode}: {s.stderr}")
+    c = run(flexctl, comedi_args(cal, com_dir, seconds), comedi_env(preload, com_dir))
+    if c.returncode != 0:
+        return fail(f"comedi run exited {c.returncode}: {c.stderr}")
+    loop = json.loads(c.stdout)["loop"]
+    if loop["telemetry_dropped"] != 0 or loop["exit"] != "duration_elapsed":
+        return fail(f"comedi loop: {loop}")
+    sim_rows = telemetry_rows(os.path.join(sim_dir, "telemetry.csv"))
+    com_rows = telemetry_rows(os.path.join(com_dir, "telemetry.csv"))
+    n = min(len(sim_rows), len(com_rows))
+    if n < seconds * 100:
+        return fail(f"only {n} common samples")
+    worst_theta = max(abs(float(a["v_theta_v"]) - float(b["v_theta_v"]))
+                      for a, b in zip(sim_rows[:n], com_rows[:n]))
+    worst_vib = max(abs(float(a["v_oc_v"]) - float(b["v_oc_v"]))
+                    for a, b in zip(sim_rows[:n], com_rows[:n]))
+    peak_vib = max(abs(float(a["v_oc_v"])) for a in sim_rows[:n])
+    print(f"samples {n}: max |dV_theta| {worst_theta * 1e3:.3f} mV ({worst_theta / LSB_V:.1f} LSB), "
+          f"max |dV_vib| {worst_vib * 1e3:.3f} mV of a {peak_vib * 1e3:.1f} mV peak")
+    # Both backends quantise at 16 bits; the comedi path adds the board's calibrated residual
+    # (within one code) and the closed loop reacts to those codes. Over 3 s of an MP rotation
+    # the measured angle stays within a few codes (8 LSB = 2.4 mV = 0.35 deg) and the strain
+    # signal within 10 % of its peak.
+    if worst_theta > 8 * LSB_V:
+        return fail(f"V_theta differs by {worst_theta} V")
+    if worst_vib > 0.1 * peak_vib + 8 * LSB_V:
+        return fail(f"V_vib differs by {worst_vib} V")
+    err = check_zero_at_exit(com_dir, com_rows, faulted=False)
+    return fail(err) if err else 0
+
+
+def case_fault(flexctl, preload, cal, tmp, **fake_env):
+    c = run(flexctl, comedi_args(cal, tmp, 5), comedi_env(preload, tmp, **fake_env))
+    if c.returncode != 3:
+        return fail(f"expected exit 3 (fault), got {c.returncode}: {c.stderr}")
+    rows = telemetry_rows(os.path.join(tmp, "telemetry.csv"))
+    report = os.path.join(tmp, "fault_report.txt")
+    if not os.path.exists(report):
+        return fail("no fault report")
+    err = check_zero_at_exit(tmp, rows)
+    print(f"fault after {len(rows)} samples: {c.stderr.strip().splitlines()[-1]}")
+    return fail(err) if err else 0
+
+
+def case_refused(flexctl, preload, cal, tmp, expect, *more):
+    c = run(flexctl, comedi_args(cal, tmp, 1, *more), comedi_env(preload, tmp))
+    if c.returncode != 2:
+        return fail(f"expected exit 2, got {c.returncode}: {c.stderr}")
+    if expect not in c.stderr:
+        return fail(f"message lacks '{expect}': {c.stderr}")
+    print(c.stderr.strip())
+    return 0
+
+
+def main(argv):
+    if len(argv) != 5:
+        print(__doc__, file=sys.stderr)
+        return 2
+    flexctl, preload, cal, case = argv[1:]
+    with tempfile.TemporaryDirectory() as tmp:
+        if case == "metrics":
+            return case_metrics(flexctl, preload, cal, tmp)
+        if case == "read_eio":
+            return case_fault(flexctl, preload, cal, tmp, FAKECOMEDI_INJECT="read:EIO:after=50")
+        if case == "write_eio":
+            return case_fault(flexctl, preload, cal, tmp, FAKECOMEDI_INJECT="write:EIO:after=50")
+        if case == "rail":
+            return case_fault(flexctl, preload, cal, tmp, FAKECOMEDI_AI="0=10.5")
+        if case == "missing_device":
+            return case_refused(flexctl, preload, cal, tmp, "/dev/comedi7",
+                                "--set", "daq.device=/dev/comedi7")
+        if case == "bad_channel":
+            return case_refused(flexctl, preload, cal, tmp, "daq.theta_in.channel",
+                                "--set", "daq.theta_in.channel=16")
+    print(f"unknown case {case}", file=sys.stderr)
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv))
