@@ -1,6 +1,8 @@
 add_library(flexctl_mpc
   src/step_model.cpp
   src/kernels.cpp
+  src/dmc_model.cpp
+  src/profile.cpp
   src/dmc.cpp
   src/scheme.cpp
 )
