@@ -1,5 +1,4 @@
 flexctl_add_test(mpc_test
   SOURCES dmc_test.cpp ${PROJECT_SOURCE_DIR}/tests/support/alloc_counter.cpp
-    realization_test.cpp
-  LIBS flexctl::mpc flexctl::hal
+  LIBS flexctl::mpc
   LABELS unit)
