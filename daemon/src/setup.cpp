@@ -1,5 +1,7 @@
 #include "flexctl/daemon/setup.hpp"
 
+#include <spdlog/spdlog.h>
+
 #include "flexctl/hal/sim_daq.hpp"
 #if FLEXCTL_HAVE_COMEDI
 #include "flexctl/hal/comedi_daq.hpp"
@@ -40,7 +42,18 @@ std::unique_ptr<mpc::Scheme> build_scheme(const config::Config& cfg, mpc::Scheme
                                           const mpc::PlantStepModels& models) {
   mpc::ControllerParams params = cfg.controller;
   params.scheme = kind;
-  return mpc::make_scheme(params, models, period_s(cfg), theta_setpoint_v(cfg));
+  std::unique_ptr<mpc::Scheme> scheme =
+      mpc::make_scheme(params, models, period_s(cfg), theta_setpoint_v(cfg));
+  // Above ~1e10 the gain loses digits to the LDLT solve; say so before the loop runs on it.
+  constexpr double kIllConditioned = 1e10;
+  const double cond = scheme->hessian_condition();
+  if (cond > kIllConditioned) {
+    spdlog::warn("{}: Hessian A^T Q A + R has condition number {:.3g}; raise "
+                 "controller.move_suppression", mpc::to_string(kind), cond);
+  } else {
+    spdlog::debug("{}: Hessian condition number {:.3g}", mpc::to_string(kind), cond);
+  }
+  return scheme;
 }
 
 std::unique_ptr<hal::Daq> make_daq(const config::Config& cfg, const hal::BeamModel& plant,

@@ -46,7 +46,8 @@ class DmcController {
   /// @note Real-time safe.
   void commit(const Eigen::Ref<const Eigen::VectorXd>& du) noexcept;
 
-  /// Predicted output of CV i, k samples ahead (0 <= k <= Nm), from past moves and corrections.
+  /// Predicted output of CV i, k samples ahead (0 <= k <= min(max P + 1, Nm): the profiles'
+  /// exact read window), from past moves and corrections.
   /// @note Real-time safe.
   [[nodiscard]] double predicted(int i, Eigen::Index k) const noexcept;
 
