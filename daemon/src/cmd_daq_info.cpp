@@ -15,7 +15,8 @@ int cmd_daq_info(const config::Config& cfg) {
   return kExitOk;
 #else
   (void)cfg;
-  throw std::invalid_argument("daq-info needs the Comedi backend (built without FLEXCTL_WITH_COMEDI)");
+  throw std::invalid_argument(
+      "daq-info needs the Comedi backend (built without FLEXCTL_WITH_COMEDI)");
 #endif
 }
 

@@ -57,12 +57,14 @@ TruthTrace read_truth(const std::filesystem::path& csv, double ts) {
 }
 
 void print_status_line(const LiveStatus& s, double duration_s, double k_theta_v_per_rad) {
-  std::fprintf(stderr, "\r\033[Krun t %8.2f s%s  %-6s theta %7.2f deg  v_m %7.2f V  v_p %7.1f V  "
+  std::fprintf(stderr,
+               "\r\033[Krun t %8.2f s%s  %-6s theta %7.2f deg  v_m %7.2f V  v_p %7.1f V  "
                "overruns %llu  late max %.0f us",
-               s.t_s, duration_s > 0 ? (" / " + std::to_string(static_cast<int>(duration_s))).c_str() : "",
-               std::string(to_string(s.state)).c_str(), s.y[0] / k_theta_v_per_rad * 180.0 / std::numbers::pi,
-               s.u_applied[0], s.u_applied[1], static_cast<unsigned long long>(s.overruns),
-               s.wake_late_max_us);
+               s.t_s,
+               duration_s > 0 ? (" / " + std::to_string(static_cast<int>(duration_s))).c_str() : "",
+               std::string(to_string(s.state)).c_str(),
+               s.y[0] / k_theta_v_per_rad * 180.0 / std::numbers::pi, s.u_applied[0],
+               s.u_applied[1], static_cast<unsigned long long>(s.overruns), s.wake_late_max_us);
 }
 
 }  // namespace
@@ -92,18 +94,19 @@ int cmd_run(const config::Config& cfg, const RunCommandOptions& opt) {
   ro.duration_s = opt.duration_s;
   ro.sensors = sensor_context(cfg);
   ro.sim = dynamic_cast<const hal::SimDaq*>(daq.get());
-  ro.telemetry.title = "flexctl run " + std::string(mpc::to_string(kind)) + " (" +
-                       cfg.daq.backend + ", real time)";
+  ro.telemetry.title =
+      "flexctl run " + std::string(mpc::to_string(kind)) + " (" + cfg.daq.backend + ", real time)";
   ro.telemetry.theta_is_truth = ro.sim != nullptr;
   ro.telemetry.config_summary = "preset " + cfg.preset + ", rig " + cfg.rig_name + ", setpoint " +
                                 std::to_string(cfg.motion.setpoint_deg) + " deg";
   RtLoop loop(*daq, *scheme, cfg.loop, cfg.supervisor, cfg.telemetry, out, ro);
   loop.arm();
   loop.start();
-  spdlog::info("running {} on {} at Ts = {} ms{}; telemetry {}", mpc::to_string(kind),
-               cfg.daq.backend, cfg.loop.period_ms,
-               opt.duration_s > 0 ? " for " + std::to_string(opt.duration_s) + " s" : " until stopped",
-               loop.telemetry_path().string());
+  spdlog::info(
+      "running {} on {} at Ts = {} ms{}; telemetry {}", mpc::to_string(kind), cfg.daq.backend,
+      cfg.loop.period_ms,
+      opt.duration_s > 0 ? " for " + std::to_string(opt.duration_s) + " s" : " until stopped",
+      loop.telemetry_path().string());
   const bool tty = isatty(STDERR_FILENO) == 1;
   while (loop.running()) {
     std::this_thread::sleep_for(std::chrono::milliseconds(200));
@@ -156,13 +159,13 @@ int cmd_run(const config::Config& cfg, const RunCommandOptions& opt) {
     j.end_object();
     std::cout << j.str() << "\n";
   } else {
-    std::printf("flexctl run %s on %s: %llu cycles, %llu overruns, wake latency p50 %.1f p99 %.1f "
-                "max %.1f us, exit %s\n",
-                std::string(mpc::to_string(kind)).c_str(), cfg.daq.backend.c_str(),
-                static_cast<unsigned long long>(stats.cycles),
-                static_cast<unsigned long long>(stats.overruns), stats.wake_latency_us.p50,
-                stats.wake_latency_us.p99, stats.wake_latency_us.max,
-                std::string(to_string(exit)).c_str());
+    std::printf(
+        "flexctl run %s on %s: %llu cycles, %llu overruns, wake latency p50 %.1f p99 %.1f "
+        "max %.1f us, exit %s\n",
+        std::string(mpc::to_string(kind)).c_str(), cfg.daq.backend.c_str(),
+        static_cast<unsigned long long>(stats.cycles),
+        static_cast<unsigned long long>(stats.overruns), stats.wake_latency_us.p50,
+        stats.wake_latency_us.p99, stats.wake_latency_us.max, std::string(to_string(exit)).c_str());
     if (metrics) {
       std::printf("  tip 14-15 s %.4f mm, theta final %.3f deg, |v_m| %.3g V, |v_p| %.3g V\n",
                   metrics->tip_max_14_15_mm, metrics->theta_final_deg, metrics->motor_v_peak,

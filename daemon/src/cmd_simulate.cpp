@@ -97,8 +97,8 @@ void write_table(const config::Config& cfg, const std::vector<SimulationResult>&
   std::printf("flexctl simulate: preset %s, Ts %.3g ms, setpoint %.3g deg, %.3g s per scheme\n\n",
               cfg.preset.c_str(), cfg.loop.period_ms, cfg.motion.setpoint_deg, duration_s);
   std::printf("%-6s %12s %12s %10s %10s %10s %10s %10s | %11s %10s\n", "scheme", "tip14-15 mm",
-              "tip>t98 mm", "damping %", "theta deg", "t98 s", "|v_m| V", "|v_p| V",
-              "paper tip mm", "paper %");
+              "tip>t98 mm", "damping %", "theta deg", "t98 s", "|v_m| V", "|v_p| V", "paper tip mm",
+              "paper %");
   for (const SimulationResult& r : results) {
     const RunMetrics& m = r.metrics;
     const PaperRow* p = paper_row(r.scheme);
@@ -152,8 +152,8 @@ int cmd_simulate(const config::Config& cfg, const SimulateOptions& opt) {
   }
   const double wall_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
-  spdlog::info("simulated {} scheme(s) x {} s in {:.3f} s wall ({:.0f}x real time)",
-               results.size(), opt.duration_s, wall_s,
+  spdlog::info("simulated {} scheme(s) x {} s in {:.3f} s wall ({:.0f}x real time)", results.size(),
+               opt.duration_s, wall_s,
                static_cast<double>(results.size()) * opt.duration_s / wall_s);
 
   if (opt.json) {

@@ -61,8 +61,8 @@ void add_global_options(CLI::App& app, GlobalOptions& g) {
 
 int main(int argc, char** argv) {
   CLI::App app{"flexctl: predictive vibration control of a flexible one-link manipulator"};
-  app.set_version_flag("--version", std::string(flexctl::kVersion) + " (" +
-                                        flexctl::kGitRevision + ")");
+  app.set_version_flag("--version",
+                       std::string(flexctl::kVersion) + " (" + flexctl::kGitRevision + ")");
   app.require_subcommand(1);
   app.fallthrough();
   GlobalOptions g;
@@ -79,8 +79,9 @@ int main(int argc, char** argv) {
   model->add_flag("--json", model_opt.json, "Print one JSON object");
   model->add_option("--out", model_opt.out_dir,
                     "Write the open-loop step responses (CSV and figure) to this directory");
-  model->add_option("--step-duration", model_opt.step_duration_s,
-                    "Length of the written step responses [s]")
+  model
+      ->add_option("--step-duration", model_opt.step_duration_s,
+                   "Length of the written step responses [s]")
       ->check(CLI::Range(0.01, 600.0));
   model->add_flag("!--no-plots", model_opt.plots, "With --out, skip the figure");
 

@@ -8,8 +8,8 @@
 #endif
 
 #include <cmath>
-#include <stdexcept>
 #include <numbers>
+#include <stdexcept>
 
 namespace flexctl::daemon {
 
@@ -48,8 +48,10 @@ std::unique_ptr<mpc::Scheme> build_scheme(const config::Config& cfg, mpc::Scheme
   constexpr double kIllConditioned = 1e10;
   const double cond = scheme->hessian_condition();
   if (cond > kIllConditioned) {
-    spdlog::warn("{}: Hessian A^T Q A + R has condition number {:.3g}; raise "
-                 "controller.move_suppression", mpc::to_string(kind), cond);
+    spdlog::warn(
+        "{}: Hessian A^T Q A + R has condition number {:.3g}; raise "
+        "controller.move_suppression",
+        mpc::to_string(kind), cond);
   } else {
     spdlog::debug("{}: Hessian condition number {:.3g}", mpc::to_string(kind), cond);
   }
@@ -59,7 +61,8 @@ std::unique_ptr<mpc::Scheme> build_scheme(const config::Config& cfg, mpc::Scheme
 std::unique_ptr<hal::Daq> make_daq(const config::Config& cfg, const hal::BeamModel& plant,
                                    bool real_time) {
   if (cfg.daq.backend == "sim") {
-    auto daq = std::make_unique<hal::SimDaq>(plant, cfg.amplifiers, cfg.daq, cfg.sim, period_s(cfg));
+    auto daq =
+        std::make_unique<hal::SimDaq>(plant, cfg.amplifiers, cfg.daq, cfg.sim, period_s(cfg));
     daq->set_real_time(real_time);
     return daq;
   }

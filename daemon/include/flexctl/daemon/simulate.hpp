@@ -26,10 +26,10 @@ struct SimulationResult {
   mpc::SchemeKind scheme = mpc::SchemeKind::kMP;
   RunMetrics metrics;
   std::array<std::uint64_t, mpc::kDmcStatusCount> dmc_status_counts{};  ///< by DmcStatus
-  TruthTrace trace;                   ///< plant truth on the sub-step grid
-  std::vector<CycleRecord> samples;   ///< one per controller sample, as the loop records them
-  bool faulted = false;               ///< the supervisor latched a fault; outputs were zeroed
-  std::string fault;                  ///< what and when, if faulted
+  TruthTrace trace;                     ///< plant truth on the sub-step grid
+  std::vector<CycleRecord> samples;     ///< one per controller sample, as the loop records them
+  bool faulted = false;                 ///< the supervisor latched a fault; outputs were zeroed
+  std::string fault;                    ///< what and when, if faulted
   std::uint64_t telemetry_dropped = 0;  ///< 0 by construction (the ring holds the whole run)
 };
 

@@ -83,7 +83,7 @@ struct ZohPlant {
 
 /// Exact ZOH unit-step responses of both outputs to one input from rest, sampled at
 /// t = k ts_s for k = 1..n: n x 2 (column kThetaOutput [V / V], kVibrationOutput [V / V]).
-[[nodiscard]] Eigen::MatrixXd step_responses(const BeamModel& model, PlantInput input,
-                                             double ts_s, int n);
+[[nodiscard]] Eigen::MatrixXd step_responses(const BeamModel& model, PlantInput input, double ts_s,
+                                             int n);
 
 }  // namespace flexctl::hal

@@ -40,7 +40,8 @@ class DmcController {
   /// Unconstrained first moves du (n_mv) toward the setpoints y_sp (n_cv) from the corrected
   /// profile, measured y (n_cv) for the PDT. @note Real-time safe.
   void compute(const Eigen::Ref<const Eigen::VectorXd>& y,
-               const Eigen::Ref<const Eigen::VectorXd>& y_sp, Eigen::Ref<Eigen::VectorXd> du) noexcept;
+               const Eigen::Ref<const Eigen::VectorXd>& y_sp,
+               Eigen::Ref<Eigen::VectorXd> du) noexcept;
 
   /// Commits the applied moves du (n_mv) and advances the profiles one sample.
   /// @note Real-time safe.
@@ -61,10 +62,10 @@ class DmcController {
   const DmcModel* model_;
   PredictedProfiles profiles_;
   Correction correction_;
-  Eigen::VectorXd d_;      // n_cv
-  Eigen::VectorXd ramp_;   // n_cv: filtered d per sample of integrating CVs (kSlope), else 0
+  Eigen::VectorXd d_;     // n_cv
+  Eigen::VectorXd ramp_;  // n_cv: filtered d per sample of integrating CVs (kSlope), else 0
   std::vector<bool> integrating_;  // n_cv: any of the CV's models integrates
-  Eigen::VectorXd e_;  // rows(): s - f
+  Eigen::VectorXd e_;              // rows(): s - f
 };
 
 }  // namespace flexctl::mpc
