@@ -118,7 +118,8 @@ __attribute__((noinline)) std::size_t prefault_stack(std::size_t kib) noexcept {
     std::size_t size = 0;
     if (pthread_attr_getstack(&attr, &low, &size) == 0) {
       const auto bottom = reinterpret_cast<std::uintptr_t>(low);
-      const auto here = reinterpret_cast<std::uintptr_t>(&bytes);
+      // The frame address is on the real stack even when a sanitizer moves locals elsewhere.
+      const auto here = reinterpret_cast<std::uintptr_t>(__builtin_frame_address(0));
       const std::size_t room = here > bottom + kMargin ? here - bottom - kMargin : 0;
       bytes = std::min(bytes, room);
     }
