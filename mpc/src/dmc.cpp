@@ -35,9 +35,7 @@ void DmcController::reset(const Eigen::Ref<const Eigen::VectorXd>& y) noexcept {
   e_.setZero();
 }
 
-double DmcController::predicted(int i, Eigen::Index k) const noexcept {
-  return profiles_.at(i, k);
-}
+double DmcController::predicted(int i, Eigen::Index k) const noexcept { return profiles_.at(i, k); }
 
 void DmcController::correct(const Eigen::Ref<const Eigen::VectorXd>& y) noexcept {
   for (int i = 0; i < model_->n_cv(); ++i) {

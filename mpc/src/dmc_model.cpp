@@ -6,7 +6,6 @@
 #include <string>
 #include <utility>
 
-
 namespace flexctl::mpc {
 
 double pdt_alpha(double ts_s, double tau_s) noexcept {
@@ -21,8 +20,8 @@ double pdt_value(PdtShape shape, double alpha, int k, double y, double y_sp) noe
     case PdtShape::kFirstOrder:
       return ak * y + (1.0 - ak) * y_sp;
     case PdtShape::kCriticallyDamped: {
-      // Critically damped second order from y at rest: y_sp + (y - y_sp)(1 + k Ts/tau) e^{-k Ts/tau},
-      // with k Ts / tau = -k ln(alpha).
+      // Critically damped second order from y at rest: y_sp + (y - y_sp)(1 + k Ts/tau) e^{-k
+      // Ts/tau}, with k Ts / tau = -k ln(alpha).
       const double x = -static_cast<double>(k) * std::log(alpha);
       return y_sp + (y - y_sp) * (1.0 + x) * ak;
     }

@@ -13,28 +13,37 @@ namespace flexctl::mpc {
 
 std::string_view to_string(DmcStatus s) noexcept {
   switch (s) {
-    case DmcStatus::kUnconstrained: return "unconstrained";
-    case DmcStatus::kConstrained: return "constrained";
-    case DmcStatus::kIterationLimit: return "iteration_limit";
-    case DmcStatus::kNonFiniteInput: return "non_finite_input";
+    case DmcStatus::kUnconstrained:
+      return "unconstrained";
+    case DmcStatus::kConstrained:
+      return "constrained";
+    case DmcStatus::kIterationLimit:
+      return "iteration_limit";
+    case DmcStatus::kNonFiniteInput:
+      return "non_finite_input";
   }
   return "unknown";
 }
 
 std::string_view to_string(SchemeKind k) noexcept {
   switch (k) {
-    case SchemeKind::kNC: return "NC";
-    case SchemeKind::kMC: return "MC";
-    case SchemeKind::kPC: return "PC";
-    case SchemeKind::kMP: return "MP";
-    case SchemeKind::kMIMO: return "MIMO";
+    case SchemeKind::kNC:
+      return "NC";
+    case SchemeKind::kMC:
+      return "MC";
+    case SchemeKind::kPC:
+      return "PC";
+    case SchemeKind::kMP:
+      return "MP";
+    case SchemeKind::kMIMO:
+      return "MIMO";
   }
   return "unknown";
 }
 
 SchemeKind parse_scheme(std::string_view name) {
-  for (const SchemeKind k : {SchemeKind::kNC, SchemeKind::kMC, SchemeKind::kPC, SchemeKind::kMP,
-                             SchemeKind::kMIMO}) {
+  for (const SchemeKind k :
+       {SchemeKind::kNC, SchemeKind::kMC, SchemeKind::kPC, SchemeKind::kMP, SchemeKind::kMIMO}) {
     if (name == to_string(k)) return k;
   }
   throw std::invalid_argument("unknown scheme '" + std::string(name) +
@@ -160,7 +169,8 @@ std::unique_ptr<Scheme> make_scheme(const ControllerParams& params, const PlantS
   }
   // DESIGN.md section 3: lambda from the step responses over each CV's own horizon, the same in
   // every scheme so that results are comparable.
-  const double lambda_m = params.move_suppression.motor * sum_squares(pair[kTheta][kMotor], p_theta);
+  const double lambda_m =
+      params.move_suppression.motor * sum_squares(pair[kTheta][kMotor], p_theta);
   const double lambda_p = params.move_suppression.pzt * sum_squares(pair[kVib][kPzt], p_vib);
   const double alpha_theta = pdt_alpha(ts_s, params.pdt.theta_tau_s);
   const double alpha_vib = pdt_alpha(ts_s, params.pdt.vibration_tau_s);

@@ -64,15 +64,15 @@ void simulate_run(benchmark::State& state, SchemeKind kind) {
     auto r = flexctl::daemon::simulate(s.cfg, *s.plant, s.models, kind, 20.0);
     benchmark::DoNotOptimize(r.metrics.tip_max_14_15_mm);
   }
-  state.counters["x_real_time"] = benchmark::Counter(
-      20.0 * static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
+  state.counters["x_real_time"] = benchmark::Counter(20.0 * static_cast<double>(state.iterations()),
+                                                     benchmark::Counter::kIsRate);
 }
 
 const bool kRegistered = [] {
   for (const char* preset : {"paper-simulation", "lab-rig"}) {
     for (const SchemeKind k : kSchemes) {
-      const std::string name = "BM_SchemeUpdate/" + std::string(flexctl::mpc::to_string(k)) +
-                               "/" + preset;
+      const std::string name =
+          "BM_SchemeUpdate/" + std::string(flexctl::mpc::to_string(k)) + "/" + preset;
       benchmark::RegisterBenchmark(name.c_str(), scheme_update, k, std::string(preset));
     }
   }

@@ -61,9 +61,8 @@ TEST_F(PaperSimulation, MpLeavesLessThanTenPercentOfNcResidualVibration) {
 }
 
 TEST_F(PaperSimulation, EverySchemeGivesFiniteMovesAndTheUnconstrainedStatus) {
-  for (const mpc::SchemeKind k : {mpc::SchemeKind::kNC, mpc::SchemeKind::kMC,
-                                  mpc::SchemeKind::kPC, mpc::SchemeKind::kMP,
-                                  mpc::SchemeKind::kMIMO}) {
+  for (const mpc::SchemeKind k : {mpc::SchemeKind::kNC, mpc::SchemeKind::kMC, mpc::SchemeKind::kPC,
+                                  mpc::SchemeKind::kMP, mpc::SchemeKind::kMIMO}) {
     const daemon::SimulationResult r = run(k, 5.0);
     ASSERT_FALSE(r.faulted) << mpc::to_string(k) << ": " << r.fault;
     for (const auto& s : r.samples) {
@@ -96,11 +95,11 @@ TEST(SchemeAllocations, TenThousandUpdatesOfEverySchemeAllocateNothing) {
   for (const char* name : {"paper-simulation", "lab-rig"}) {
     const config::Config cfg = preset(name);
     const hal::BeamModel plant(cfg.plant);
-    const mpc::PlantStepModels models = daemon::exact_step_models(
-        plant, daemon::period_s(cfg), daemon::model_length_samples(cfg));
-    for (const mpc::SchemeKind k : {mpc::SchemeKind::kNC, mpc::SchemeKind::kMC,
-                                    mpc::SchemeKind::kPC, mpc::SchemeKind::kMP,
-                                    mpc::SchemeKind::kMIMO}) {
+    const mpc::PlantStepModels models =
+        daemon::exact_step_models(plant, daemon::period_s(cfg), daemon::model_length_samples(cfg));
+    for (const mpc::SchemeKind k :
+         {mpc::SchemeKind::kNC, mpc::SchemeKind::kMC, mpc::SchemeKind::kPC, mpc::SchemeKind::kMP,
+          mpc::SchemeKind::kMIMO}) {
       auto scheme = daemon::build_scheme(cfg, k, models);
       scheme->reset({0.0, 0.0}, {0.0, 0.0});
       mpc::Vec2 u{};

@@ -120,8 +120,8 @@ TEST(DynamicMatrixTest, MimoBlocksAreStackedRowsByCvColumnsByMv) {
       const int P = i == 0 ? 10 : 16;
       const int nu = j == 0 ? 2 : 3;
       EXPECT_EQ(m.A().block(m.row_offset(i), m.col_offset(j), P, nu),
-                build_dynamic_matrix(models[static_cast<std::size_t>(i)][static_cast<std::size_t>(j)],
-                                     P, nu))
+                build_dynamic_matrix(
+                    models[static_cast<std::size_t>(i)][static_cast<std::size_t>(j)], P, nu))
           << "block " << i << j;
     }
   }
@@ -132,7 +132,7 @@ TEST(DynamicMatrixTest, MimoBlocksAreStackedRowsByCvColumnsByMv) {
 TEST(DmcModelTest, RejectsInconsistentSpecs) {
   std::mt19937 rng{1};
   const auto models = random_models(rng, 1, 1, 50);
-  EXPECT_THROW(make_model(models, {60}, {2}, 0.1), std::invalid_argument);  // P > Nm
+  EXPECT_THROW(make_model(models, {60}, {2}, 0.1), std::invalid_argument);   // P > Nm
   EXPECT_THROW(make_model(models, {10}, {11}, 0.1), std::invalid_argument);  // nu > P
   EXPECT_THROW(make_model(models, {10}, {2}, -1.0), std::invalid_argument);  // lambda < 0
 }

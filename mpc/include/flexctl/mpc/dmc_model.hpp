@@ -4,8 +4,8 @@
 /// The immutable part of dynamic matrix control (Hassan et al. 2007, section 3): CV and MV specs,
 /// the PDT, the dynamic matrix, the Hessian factor and the gain.
 
-#include <Eigen/Core>
 #include <Eigen/Cholesky>
+#include <Eigen/Core>
 #include <cstdint>
 #include <vector>
 
@@ -61,9 +61,13 @@ class DmcModel {
   /// Sum of the MVs' move horizons (columns of A).
   [[nodiscard]] Eigen::Index cols() const noexcept { return A_.cols(); }
   /// First row of CV i in A and in the error vector.
-  [[nodiscard]] Eigen::Index row_offset(int i) const { return row_offset_[static_cast<std::size_t>(i)]; }
+  [[nodiscard]] Eigen::Index row_offset(int i) const {
+    return row_offset_[static_cast<std::size_t>(i)];
+  }
   /// Column of the first move of MV j in A.
-  [[nodiscard]] Eigen::Index col_offset(int j) const { return col_offset_[static_cast<std::size_t>(j)]; }
+  [[nodiscard]] Eigen::Index col_offset(int j) const {
+    return col_offset_[static_cast<std::size_t>(j)];
+  }
 
   /// Dynamic matrix A, rows() x cols().
   [[nodiscard]] const Eigen::MatrixXd& A() const noexcept { return A_; }
@@ -74,7 +78,9 @@ class DmcModel {
   /// Hessian H = A^T Q A + R, cols() x cols().
   [[nodiscard]] const Eigen::MatrixXd& hessian() const noexcept { return H_; }
   /// LDLT factor of H (used by the constrained solve).
-  [[nodiscard]] const Eigen::LDLT<Eigen::MatrixXd>& hessian_factor() const noexcept { return ldlt_; }
+  [[nodiscard]] const Eigen::LDLT<Eigen::MatrixXd>& hessian_factor() const noexcept {
+    return ldlt_;
+  }
   /// 2-norm condition number of H, from its eigenvalues.
   [[nodiscard]] double hessian_condition() const noexcept { return condition_; }
   /// Full gain K = H^-1 A^T Q, cols() x rows().
