@@ -47,6 +47,7 @@ if(NOT FLEXCTL_GIT_REVISION)
 endif()
 
 add_subdirectory(mpc)
+add_subdirectory(identification)
 
 add_subdirectory(hal)
 add_subdirectory(config)

@@ -51,6 +51,7 @@ add_library(flexctl_config
   src/config.cpp
   src/fields.cpp
   src/yaml_tree.cpp
+  src/model_file.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/generated/presets.cpp
 )
 add_library(flexctl::config ALIAS flexctl_config)

@@ -7,6 +7,7 @@
 #include <cstdio>
 
 #include "presets.hpp"
+#include "yaml_tree.hpp"
 
 namespace flexctl::config::detail {
 namespace {
@@ -274,29 +275,6 @@ std::string join(Choices names) {
     if (!out.empty()) out += '|';
     out += n;
   }
-  return out;
-}
-
-std::string quote(std::string_view s) {
-  std::string out = "\"";
-  for (const char ch : s) {
-    const auto c = static_cast<unsigned char>(ch);
-    if (ch == '"' || ch == '\\') {
-      out += '\\';
-      out += ch;
-    } else if (ch == '\n') {
-      out += "\\n";
-    } else if (ch == '\t') {
-      out += "\\t";
-    } else if (c < 0x20 || c == 0x7F) {
-      char hex[8];
-      std::snprintf(hex, sizeof hex, "\\x%02X", c);
-      out += hex;
-    } else {
-      out += ch;
-    }
-  }
-  out += '"';
   return out;
 }
 

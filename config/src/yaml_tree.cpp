@@ -369,6 +369,29 @@ class TreeBuilder final : public YAML::EventHandler {
 
 }  // namespace
 
+std::string quote(std::string_view s) {
+  std::string out = "\"";
+  for (const char ch : s) {
+    const auto c = static_cast<unsigned char>(ch);
+    if (ch == '"' || ch == '\\') {
+      out += '\\';
+      out += ch;
+    } else if (ch == '\n') {
+      out += "\\n";
+    } else if (ch == '\t') {
+      out += "\\t";
+    } else if (c < 0x20 || c == 0x7F) {
+      char hex[8];
+      std::snprintf(hex, sizeof hex, "\\x%02X", c);
+      out += hex;
+    } else {
+      out += ch;
+    }
+  }
+  out += '"';
+  return out;
+}
+
 std::string shorten(std::string_view s) {
   constexpr std::size_t kMaxShown = 60;
   if (s.size() <= kMaxShown) return std::string(s);

@@ -44,6 +44,10 @@ struct YamlNode {
 /// quote user text back.
 [[nodiscard]] std::string shorten(std::string_view s);
 
+/// `s` as a YAML double-quoted scalar, with quotes, backslashes and control characters escaped
+/// so that parse_yaml reads back exactly `s`.
+[[nodiscard]] std::string quote(std::string_view s);
+
 /// Human name of a node kind for messages ("a mapping", "a sequence", ...).
 [[nodiscard]] std::string_view describe(YamlNode::Kind kind) noexcept;
 
