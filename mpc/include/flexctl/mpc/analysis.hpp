@@ -1,0 +1,155 @@
+#pragma once
+
+/// @file
+/// Closed-loop pole check of a scheme before arming: the unconstrained DMC of every controller of
+/// the scheme, with the paper's `bias` correction, written as a linear system together with the
+/// plant, and its spectrum.
+///
+/// Derivation. Controller c sees plant CVs I_c and drives plant MVs J_c. Let (Ah, Bh, Ch), n_c
+/// states, realise its own step models (CVs I_c from MVs J_c) and let xh be that model driven by
+/// the controller's applied MVs from the arming instant (xh = 0 and u_prev = 0 at reset). The
+/// FIR profile from past moves is then p_t(k) = Ch (Ah^k xh + Gamma_k Bh u_prev) with
+/// Gamma_k = sum_{j<k} Ah^j and u_prev = u(t-1): the moves committed so far, held. The bias
+/// correction makes p_t(0) equal y(t), so the corrected free response over the horizon is
+///   f_k = Ch (Ah^k xh + Gamma_k Bh u_prev) + (y_c - Ch xh),      k = 1..P_i per CV i,
+/// the PDT s_k = phi_k y_c + (1 - phi_k) y_sp with phi_k = alpha^k (or the critically damped
+/// shape), and du = K1 (s - f), u = u_prev + du. Stacking the rows k of every CV:
+///   du_c = K1 [(Phi - E) y_c - (Psi - E Ch) xh - Gb u_prev + (1 - Phi) y_sp],
+/// Psi rows Ch_i Ah^k, Gb rows Ch_i Gamma_k Bh, E and Phi the CV selection (times phi_k). With
+/// the plant x+ = Ap x + Bp u, y = Cp x, the closed-loop state is
+///   X = [x; xh_1; ...; xh_C; u_prev]     (u_prev: the driven plant MVs only)
+/// and X+ = Acl X + Bcl y_sp exactly. This equals `make_scheme`'s FIR controller as long as the
+/// step models are the realisation's step responses (t + P <= Nm, before the tail rule is
+/// used); for other step models it is the realised controller, as close as the realisation fit.
+///
+/// Exact models. If every model embeds in the plant (a map M_c with Ap M_c = M_c Ah_c and
+/// M_c Bh_c = Bp T_c, and Cp M_c = Ch_c on the controller's CVs), the mismatch e = x - sum_c M_c
+/// xh_c obeys e+ = Ap e whatever the controllers do: the closed-loop spectrum is the open-loop
+/// plant poles (DMC's known slow output-disturbance response, z = 1 of the rigid angle
+/// included) plus the nominal poles of the loop restricted to e = 0, computed in the reduced
+/// coordinates [xh_1; ...; u_prev] with x = sum_c M_c xh_c.
+///
+/// Rigid-body offset. An exact integrator state q of a model (Ah e_q = e_q, see Realization)
+/// never reaches the moves: f - y depends on xh only through Ch (Ah^k - I) xh. So e_q is an
+/// eigenvector of Acl with eigenvalue 1 for any plant: the model's absolute angle, which the
+/// bias correction removes. Stability is judged with these eigenvalues taken out (exactly, by
+/// deleting the row and column of each such state, whose column of Acl is the unit vector).
+
+#include <Eigen/Core>
+#include <complex>
+#include <optional>
+#include <vector>
+
+#include "flexctl/mpc/dmc_model.hpp"
+#include "flexctl/mpc/params.hpp"
+#include "flexctl/mpc/realization.hpp"
+#include "flexctl/mpc/step_model.hpp"
+
+namespace flexctl::mpc {
+
+/// Discrete plant x(t+1) = A x(t) + B u(t), y(t) = C x(t), u = [v_m; v_p] [V], y = [V_theta;
+/// V_vib] [V] (e.g. the exact ZOH of the beam at the loop period).
+struct DiscretePlant {
+  Eigen::MatrixXd A;  ///< n x n
+  Eigen::MatrixXd B;  ///< n x 2
+  Eigen::MatrixXd C;  ///< 2 x n
+};
+
+/// The plant CVs and MVs one controller of a scheme sees (index 0 = theta / v_m, 1 = vibration /
+/// v_p), in the order `make_scheme` composes them.
+struct SchemeController {
+  std::vector<int> cvs;  ///< plant outputs, in the controller's CV order
+  std::vector<int> mvs;  ///< plant inputs, in the controller's MV order
+};
+
+/// The controllers of a scheme (paper section 4): NC {theta <- v_m}; MC {theta, vib <- v_m};
+/// PC {theta <- v_m} + {vib <- v_p}; MP {theta, vib <- v_m} + {vib <- v_p}; MIMO
+/// {theta, vib <- v_m, v_p}.
+[[nodiscard]] std::vector<SchemeController> scheme_controllers(SchemeKind kind);
+
+/// The DmcModel of every controller of `params.scheme`, built as `make_scheme` builds them:
+/// lambda_m = rho_m sum_{k<=P_theta} a_{theta,m,k}^2, lambda_p = rho_p sum_{k<=P_vib}
+/// a_{vib,p,k}^2, alpha = exp(-Ts / tau), Q per CV. @throws std::invalid_argument as DmcModel
+/// does, or when the models' Ts differs from ts_s.
+[[nodiscard]] std::vector<DmcModel> build_scheme_models(const ControllerParams& params,
+                                                        const PlantStepModels& models, double ts_s);
+
+/// The closed loop X+ = A X + B y_sp, X = [x_plant; xh_1; ...; xh_C; u_prev].
+struct ClosedLoop {
+  Eigen::MatrixXd A;                       ///< N x N
+  Eigen::MatrixXd B;                       ///< N x 2, per setpoint [V_theta_sp, V_vib_sp] [V]
+  Eigen::MatrixXd Cy;                      ///< 2 x N: plant outputs y(t) = Cy X(t) [V]
+  Eigen::MatrixXd Cu;                      ///< 2 x N: plant inputs u(t) = Cu X(t) + Du y_sp [V]
+  Eigen::MatrixXd Du;                      ///< 2 x 2
+  Eigen::Index plant_states = 0;           ///< n of the plant (first block)
+  std::vector<Eigen::Index> model_offset;  ///< first state of each controller's model
+  std::vector<int> driven_mvs;             ///< plant inputs held in u_prev, in order
+  Eigen::Index u_offset = 0;               ///< first state of u_prev
+};
+
+/// Builds the closed loop of `params.scheme` on `plant` from one realisation per controller (in
+/// `scheme_controllers` order; each realises that controller's own step models).
+/// @throws std::invalid_argument on shape mismatches, naming the controller and the sizes.
+[[nodiscard]] ClosedLoop build_closed_loop(const ControllerParams& params,
+                                           const PlantStepModels& models, double ts_s,
+                                           const DiscretePlant& plant,
+                                           const std::vector<Realization>& realizations);
+
+/// The least-damped oscillatory closed-loop pole pair.
+struct VibrationMode {
+  double freq_hz = 0.0;       ///< natural frequency |ln p| / (2 pi Ts) [Hz]
+  double damping_pct = 0.0;   ///< 100 * zeta, zeta = -Re(ln p) / |ln p| [%]
+  std::complex<double> pole;  ///< the pole with positive imaginary part (z-plane)
+};
+
+/// Frequency and damping of a z-plane pole sampled at ts_s (s = ln p / Ts).
+[[nodiscard]] VibrationMode pole_mode(std::complex<double> p, double ts_s) noexcept;
+
+/// Minimum natural frequency of a pole pair counted as vibration [Hz]: below the first beam
+/// mode (~2 Hz) and above the slow motion of the rotation (PDT tau 2.5 s = 0.06 Hz).
+inline constexpr double kVibrationMinFreqHz = 0.3;
+/// A loop is stable when its spectral radius is below 1 - kStabilityMargin.
+inline constexpr double kStabilityMargin = 1e-9;
+/// Relative residual below which a controller's model counts as embedded in the plant. ERA
+/// realisations of the exact beam models embed to 1e-8 (one MV) and 1e-6 (the 2 x 2, whose weak
+/// v_p -> theta pair fits to 2e-8 of its peak); identified models miss by 1e-3 and more.
+inline constexpr double kEmbeddingTolerance = 1e-5;
+
+/// Result of `analyze`.
+struct AnalysisResult {
+  std::vector<std::complex<double>> poles;  ///< full closed-loop spectrum, |p| descending
+  /// Spectrum of the loop on the invariant e = 0 subspace when `exact_models`, |p| descending;
+  /// otherwise equal to `poles`.
+  std::vector<std::complex<double>> nominal_poles;
+  /// Every controller's model embeds in the plant (worst residual below kEmbeddingTolerance).
+  bool exact_models = false;
+  double embedding_residual = 0.0;  ///< worst relative residual of the embeddings M_c
+  /// exact_models: the nominal spectral radius; otherwise the radius of the full loop without
+  /// the rigid-body offset eigenvalues (see the file comment).
+  double spectral_radius = 0.0;
+  bool stable = false;  ///< spectral_radius < 1 - kStabilityMargin
+  /// Least-damped pole pair (smallest zeta) above kVibrationMinFreqHz among the nominal poles
+  /// (or, for mismatched models, the full poles without the rigid-body offset); empty if none.
+  /// Often a high beam mode no scheme touches (27 Hz at ~1 % on the paper plant).
+  std::optional<VibrationMode> vibration;
+  /// Slowest-decaying pole pair (largest |p|) above kVibrationMinFreqHz, from the same set: the
+  /// oscillation that dominates a response, i.e. what a log decrement of the tip measures.
+  std::optional<VibrationMode> dominant_vibration;
+  std::vector<Realization> realizations;  ///< one per controller, scheme_controllers order
+  ClosedLoop loop;
+};
+
+/// Closed-loop analysis of `params.scheme` with the bias correction, realising every
+/// controller's own step models with `options`. The loop analysed is the paper's unconstrained
+/// law: `params.correction` and `params.constraints` are not modelled. Not real-time safe
+/// (eigenvalues of a few dozen states). @throws std::invalid_argument on bad inputs.
+[[nodiscard]] AnalysisResult analyze(const ControllerParams& params, const PlantStepModels& models,
+                                     double ts_s, const DiscretePlant& plant,
+                                     const RealizationOptions& options = {});
+
+/// The same with given realisations (one per controller, `scheme_controllers` order).
+[[nodiscard]] AnalysisResult analyze(const ControllerParams& params, const PlantStepModels& models,
+                                     double ts_s, const DiscretePlant& plant,
+                                     std::vector<Realization> realizations);
+
+}  // namespace flexctl::mpc

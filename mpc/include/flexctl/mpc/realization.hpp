@@ -1,0 +1,98 @@
+#pragma once
+
+/// @file
+/// Low-order discrete state-space realisation of a set of step-response models by the
+/// eigensystem realisation algorithm (ERA, Ho-Kalman / Juang-Pappa): an observer or a
+/// closed-loop analysis gets an n-state model instead of ~3000 step coefficients per pair.
+
+#include <Eigen/Core>
+#include <vector>
+
+#include "flexctl/mpc/dmc_model.hpp"
+#include "flexctl/mpc/step_model.hpp"
+
+namespace flexctl::mpc {
+
+/// Settings of the ERA. The defaults suit exact (noise-free) step models of this rig; identified
+/// models need a threshold above their noise floor (about the relative noise of the pulse
+/// response, e.g. 1e-3).
+struct RealizationOptions {
+  /// Keep the Hankel singular values sigma_i >= relative_threshold * sigma_1 (after scaling every
+  /// CV and MV to a unit peak pulse response). On the exact beam models the weakest physical
+  /// mode of a pair sits above 1e-6 sigma_1, while rounding artefacts (the ZOH puts the rigid
+  /// pole at 1 - 3e-14, which looks like a slow mode over the Hankel window) stay below 1e-9.
+  double relative_threshold = 1e-8;
+  /// Order cap of the ERA part (the exact integrator states come on top) [states].
+  int max_order = 40;
+  /// Block rows (= block columns) of the Hankel matrix; 0 = automatic,
+  /// min(kDefaultHankelBlocks, (Nm - 1) / 2). The pulse responses up to 2 * blocks + 1 are used.
+  int hankel_blocks = 0;
+  /// Rank threshold of the matrix of final slopes, relative to its largest singular value.
+  double slope_threshold = 1e-9;
+  /// Refit B, then C, by linear least squares on all Nm step coefficients once A is known.
+  /// ERA alone fits only the Markov parameters inside the Hankel window.
+  bool refine = true;
+};
+
+/// Default Hankel size: 150 blocks = 1.5 s at Ts = 10 ms, several periods of the slowest beam
+/// mode, and a 300 x 300 SVD for a 2 x 2 model.
+inline constexpr int kDefaultHankelBlocks = 150;
+
+/// Fit of a realisation against the step coefficients it was built from, k = 1..Nm.
+struct RealizationFit {
+  Eigen::MatrixXd max_abs_error;       ///< n_cv x n_mv: max_k |a_k(realised) - a_k| [CV / MV]
+  Eigen::MatrixXd max_relative_error;  ///< n_cv x n_mv: max_abs_error / max_k |a_k| (0 if a = 0)
+  double worst_relative_error = 0.0;   ///< max of max_relative_error
+};
+
+/// x(t+1) = A x(t) + B u(t), y(t) = C x(t) (no feedthrough: a_0 = 0), sampled at ts_s.
+///
+/// States: first the ERA part (balanced coordinates of the finite Hankel matrix), then
+/// `integrator_states` exact integrators whose block of A is the identity, so the realisation has
+/// an exact pole at 1 for every independent final slope of the integrating pairs.
+struct Realization {
+  Eigen::MatrixXd A;          ///< n x n
+  Eigen::MatrixXd B;          ///< n x n_mv [per MV unit]
+  Eigen::MatrixXd C;          ///< n_cv x n [CV units]
+  double ts_s = 0.0;          ///< sample time [s]
+  int integrator_states = 0;  ///< the last integrator_states states are exact integrators
+  Eigen::VectorXd hankel_singular_values;  ///< all singular values of the ERA Hankel, descending
+  RealizationFit fit;                      ///< against the coefficients it was built from
+
+  [[nodiscard]] Eigen::Index order() const noexcept { return A.rows(); }
+  [[nodiscard]] Eigen::Index n_cv() const noexcept { return C.rows(); }
+  [[nodiscard]] Eigen::Index n_mv() const noexcept { return B.cols(); }
+  /// Order of the ERA part (order() - integrator_states).
+  [[nodiscard]] Eigen::Index era_order() const noexcept { return order() - integrator_states; }
+};
+
+/// Realises step models by ERA. models[i][j] is the step response of CV i to MV j; all share
+/// one Nm (>= 5). Pulse responses h_k = a_k - a_{k-1} (a_0 = 0). Integrating pairs
+/// (`StepModel::integrating()`) tend to the constant final slope s_ij = a_Nm - a_{Nm-1}: ERA
+/// realises h_k - s (which ends at 0), and the slope matrix S = U Sigma V^T (rank r by
+/// `slope_threshold`) is added exactly as r integrators: A = I_r, B = Sigma V^T, C = U. The step
+/// response of the result therefore continues beyond Nm with the slope of the DMC tail rule.
+/// Like that rule, this needs the transient to have died out by Nm; if it has not, the leftover
+/// offset in h_k - s shows up as an extra slow ERA state (and in the fit report).
+///
+/// Order: the number of Hankel singular values above `relative_threshold * sigma_1`, capped at
+/// `max_order` and at the Hankel size.
+///
+/// @throws std::invalid_argument on an empty or ragged model set, differing lengths, Nm < 5 or
+/// bad options. Not real-time safe.
+[[nodiscard]] Realization realize(const std::vector<std::vector<StepModel>>& models, double ts_s,
+                                  const RealizationOptions& options = {});
+
+/// Realises the step models of a DMC controller: `model.cv(i).models[j]`.
+[[nodiscard]] Realization realize(const DmcModel& model, double ts_s,
+                                  const RealizationOptions& options = {});
+
+/// Unit-step response of CV i to MV j of a realisation from rest, k = 1..n: n entries.
+/// @throws std::invalid_argument on an index out of range or n < 0.
+[[nodiscard]] Eigen::VectorXd step_response(const Realization& r, int cv, int mv, Eigen::Index n);
+
+/// Step model of pair (cv, mv) from the realisation's own step response over n samples.
+[[nodiscard]] StepModel to_step_model(const Realization& r, int cv, int mv, Eigen::Index n,
+                                      bool integrating);
+
+}  // namespace flexctl::mpc

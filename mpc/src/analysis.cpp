@@ -1,0 +1,382 @@
+#include "flexctl/mpc/analysis.hpp"
+
+#include <Eigen/Eigenvalues>
+#include <Eigen/QR>
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <limits>
+#include <numbers>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+#include <utility>
+
+#include "flexctl/mpc/scheme.hpp"
+
+namespace flexctl::mpc {
+
+namespace {
+
+constexpr int kTheta = 0;
+constexpr int kMotor = 0;
+constexpr int kPzt = 1;
+
+/// Krylov steps used to fit the embedding of a model in the plant: 2 s at Ts = 10 ms, enough to
+/// see every beam mode turn through a good part of a period.
+constexpr Eigen::Index kEmbeddingSteps = 200;
+
+/// A column of Acl counts as a unit vector (an exact rigid-body offset state) within this
+/// relative tolerance; by construction it is exact to the last bit.
+constexpr double kUnitColumnTolerance = 1e-12;
+
+double sum_squares(const StepModel& m, int P) {
+  double s = 0.0;
+  for (int k = 1; k <= P; ++k) s += m.a(k) * m.a(k);
+  return s;
+}
+
+std::vector<std::complex<double>> sorted_eigenvalues(const Eigen::MatrixXd& A) {
+  std::vector<std::complex<double>> out;
+  if (A.rows() == 0) return out;
+  const Eigen::EigenSolver<Eigen::MatrixXd> es(A, false);
+  if (es.info() != Eigen::Success) {
+    throw std::invalid_argument("analyze: eigenvalue solver failed on the " +
+                                std::to_string(A.rows()) + "-state closed loop");
+  }
+  out.assign(es.eigenvalues().data(), es.eigenvalues().data() + es.eigenvalues().size());
+  std::sort(out.begin(), out.end(), [](std::complex<double> a, std::complex<double> b) {
+    if (std::abs(a) != std::abs(b)) return std::abs(a) > std::abs(b);
+    return a.imag() > b.imag();
+  });
+  return out;
+}
+
+double spectral_radius_of(const std::vector<std::complex<double>>& poles) {
+  double r = 0.0;
+  for (const auto& p : poles) r = std::max(r, std::abs(p));
+  return r;
+}
+
+/// The oscillatory pair above kVibrationMinFreqHz that is least damped (smallest zeta) or, with
+/// `by_modulus`, decays slowest (largest |p|).
+std::optional<VibrationMode> pick_vibration(const std::vector<std::complex<double>>& poles,
+                                            double ts_s, bool by_modulus) {
+  std::optional<VibrationMode> best;
+  for (const auto& p : poles) {
+    // One pole of each conjugate pair; real poles (negative ones included) are not vibration.
+    if (!(p.imag() > 0.0)) continue;
+    const VibrationMode m = pole_mode(p, ts_s);
+    if (m.freq_hz <= kVibrationMinFreqHz) continue;
+    const bool better = !best || (by_modulus ? std::abs(p) > std::abs(best->pole)
+                                             : m.damping_pct < best->damping_pct);
+    if (better) best = m;
+  }
+  return best;
+}
+
+/// Embedding M (n_p x n_c) of a model in the plant: M Ah^k Bh = Ap^k Bp_c for k < K by least
+/// squares; returns the worst relative residual of Ap M = M Ah, M Bh = Bp_c and Cp_c M = Ch.
+double embed(const DiscretePlant& plant, const Realization& r, const SchemeController& c,
+             Eigen::MatrixXd& M) {
+  const Eigen::Index np = plant.A.rows();
+  const Eigen::Index n = r.order();
+  const auto m = static_cast<Eigen::Index>(c.mvs.size());
+  Eigen::MatrixXd Bp(np, m);
+  for (Eigen::Index j = 0; j < m; ++j) Bp.col(j) = plant.B.col(c.mvs[static_cast<std::size_t>(j)]);
+  Eigen::MatrixXd Cp(static_cast<Eigen::Index>(c.cvs.size()), np);
+  for (std::size_t i = 0; i < c.cvs.size(); ++i) {
+    Cp.row(static_cast<Eigen::Index>(i)) = plant.C.row(c.cvs[i]);
+  }
+  Eigen::MatrixXd Km(n, kEmbeddingSteps * m);
+  Eigen::MatrixXd Kp(np, kEmbeddingSteps * m);
+  Eigen::MatrixXd xm = r.B;
+  Eigen::MatrixXd xp = Bp;
+  for (Eigen::Index k = 0; k < kEmbeddingSteps; ++k) {
+    Km.middleCols(k * m, m) = xm;
+    Kp.middleCols(k * m, m) = xp;
+    xm = r.A * xm;
+    xp = plant.A * xp;
+  }
+  M = Km.transpose().colPivHouseholderQr().solve(Kp.transpose()).transpose();
+  auto rel = [](const Eigen::MatrixXd& d, const Eigen::MatrixXd& ref) {
+    const double s = ref.norm();
+    return s > 0.0 ? d.norm() / s : d.norm();
+  };
+  const Eigen::MatrixXd MA = M * r.A;
+  const double r_dyn = rel(plant.A * M - MA, MA);
+  const double r_in = rel(M * r.B - Bp, Bp);
+  const double r_out = rel(Cp * M - r.C, r.C);
+  const double worst = std::max({r_dyn, r_in, r_out});
+  return std::isfinite(worst) ? worst : std::numeric_limits<double>::infinity();
+}
+
+}  // namespace
+
+std::vector<SchemeController> scheme_controllers(SchemeKind kind) {
+  const SchemeController motor_theta{{kTheta}, {kMotor}};
+  const SchemeController motor_both{{kTheta, 1}, {kMotor}};
+  const SchemeController pzt_vib{{1}, {kPzt}};
+  switch (kind) {
+    case SchemeKind::kNC:
+      return {motor_theta};
+    case SchemeKind::kMC:
+      return {motor_both};
+    case SchemeKind::kPC:
+      return {motor_theta, pzt_vib};
+    case SchemeKind::kMP:
+      return {motor_both, pzt_vib};
+    case SchemeKind::kMIMO:
+      return {SchemeController{{kTheta, 1}, {kMotor, kPzt}}};
+  }
+  throw std::invalid_argument("scheme_controllers: unknown scheme kind " +
+                              std::to_string(static_cast<int>(kind)));
+}
+
+std::vector<DmcModel> build_scheme_models(const ControllerParams& params,
+                                          const PlantStepModels& models, double ts_s) {
+  if (std::abs(models.ts_s - ts_s) > 1e-9 * ts_s) {
+    throw std::invalid_argument("step models were taken at Ts = " + std::to_string(models.ts_s) +
+                                " s but the loop runs at " + std::to_string(ts_s) + " s");
+  }
+  const int p_theta = params.prediction_horizon.theta;
+  const int p_vib = params.prediction_horizon.vibration;
+  const auto& pair = models.pair;
+  // The same construction as make_scheme (DESIGN.md section 3): lambda from each CV's own horizon.
+  const double lambda_m =
+      params.move_suppression.motor * sum_squares(pair[kTheta][kMotor], p_theta);
+  const double lambda_p = params.move_suppression.pzt * sum_squares(pair[1][kPzt], p_vib);
+  const double alpha_theta = pdt_alpha(ts_s, params.pdt.theta_tau_s);
+  const double alpha_vib = pdt_alpha(ts_s, params.pdt.vibration_tau_s);
+
+  std::vector<DmcModel> out;
+  for (const SchemeController& c : scheme_controllers(params.scheme)) {
+    std::vector<CvSpec> cvs;
+    for (const int cv : c.cvs) {
+      CvSpec s;
+      for (const int mv : c.mvs) {
+        s.models.push_back(pair[static_cast<std::size_t>(cv)][static_cast<std::size_t>(mv)]);
+      }
+      s.prediction_horizon = cv == kTheta ? p_theta : p_vib;
+      s.weight = cv == kTheta ? params.output_weight.theta : params.output_weight.vibration;
+      s.pdt_alpha = cv == kTheta ? alpha_theta : alpha_vib;
+      s.pdt_shape = params.pdt.shape;
+      cvs.push_back(std::move(s));
+    }
+    std::vector<MvSpec> mvs;
+    for (const int mv : c.mvs) {
+      MvSpec s;
+      s.move_horizon = mv == kMotor ? params.move_horizon.motor : params.move_horizon.pzt;
+      s.lambda = mv == kMotor ? lambda_m : lambda_p;
+      mvs.push_back(s);
+    }
+    out.emplace_back(std::move(cvs), std::move(mvs));
+  }
+  return out;
+}
+
+VibrationMode pole_mode(std::complex<double> p, double ts_s) noexcept {
+  const std::complex<double> s = std::log(p) / ts_s;
+  const double wn = std::abs(s);
+  VibrationMode m;
+  m.pole = p;
+  m.freq_hz = wn / (2.0 * std::numbers::pi);
+  m.damping_pct = wn > 0.0 ? -100.0 * s.real() / wn : 0.0;
+  return m;
+}
+
+ClosedLoop build_closed_loop(const ControllerParams& params, const PlantStepModels& models,
+                             double ts_s, const DiscretePlant& plant,
+                             const std::vector<Realization>& realizations) {
+  const std::vector<SchemeController> ctrls = scheme_controllers(params.scheme);
+  const std::vector<DmcModel> dms = build_scheme_models(params, models, ts_s);
+  const Eigen::Index np = plant.A.rows();
+  if (np == 0 || plant.A.cols() != np || plant.B.rows() != np || plant.B.cols() != 2 ||
+      plant.C.rows() != 2 || plant.C.cols() != np) {
+    std::ostringstream os;
+    os << "analyze: plant A (" << plant.A.rows() << " x " << plant.A.cols() << "), B ("
+       << plant.B.rows() << " x " << plant.B.cols() << "), C (" << plant.C.rows() << " x "
+       << plant.C.cols() << ") must be n x n, n x 2, 2 x n";
+    throw std::invalid_argument(os.str());
+  }
+  if (realizations.size() != ctrls.size()) {
+    throw std::invalid_argument("analyze: scheme " + std::string(to_string(params.scheme)) +
+                                " has " + std::to_string(ctrls.size()) + " controllers but " +
+                                std::to_string(realizations.size()) + " realisations were given");
+  }
+  ClosedLoop L;
+  L.plant_states = np;
+  std::array<int, 2> pos{-1, -1};
+  for (const SchemeController& c : ctrls) {
+    for (const int mv : c.mvs) pos[static_cast<std::size_t>(mv)] = 0;
+  }
+  for (int j = 0; j < 2; ++j) {
+    if (pos[static_cast<std::size_t>(j)] == 0) {
+      pos[static_cast<std::size_t>(j)] = static_cast<int>(L.driven_mvs.size());
+      L.driven_mvs.push_back(j);
+    }
+  }
+  const auto nd = static_cast<Eigen::Index>(L.driven_mvs.size());
+  Eigen::Index N = np;
+  for (std::size_t c = 0; c < ctrls.size(); ++c) {
+    const Realization& r = realizations[c];
+    if (r.n_cv() != static_cast<Eigen::Index>(ctrls[c].cvs.size()) ||
+        r.n_mv() != static_cast<Eigen::Index>(ctrls[c].mvs.size()) || r.A.cols() != r.order() ||
+        r.B.rows() != r.order() || r.C.cols() != r.order()) {
+      std::ostringstream os;
+      os << "analyze: realisation of controller " << c << " of " << to_string(params.scheme)
+         << " is " << r.n_cv() << " x " << r.n_mv() << " with " << r.order()
+         << " states; the controller has " << ctrls[c].cvs.size() << " CVs and "
+         << ctrls[c].mvs.size() << " MVs";
+      throw std::invalid_argument(os.str());
+    }
+    L.model_offset.push_back(N);
+    N += r.order();
+  }
+  L.u_offset = N;
+  N += nd;
+
+  // u(t) = U X + V y_sp over the driven MVs: u_prev plus each controller's first moves.
+  Eigen::MatrixXd U = Eigen::MatrixXd::Zero(nd, N);
+  Eigen::MatrixXd V = Eigen::MatrixXd::Zero(nd, 2);
+  U.middleCols(L.u_offset, nd).setIdentity();
+  for (std::size_t c = 0; c < ctrls.size(); ++c) {
+    const SchemeController& ctrl = ctrls[c];
+    const DmcModel& dm = dms[c];
+    const Realization& r = realizations[c];
+    const Eigen::Index n = r.order();
+    const auto p = static_cast<Eigen::Index>(ctrl.cvs.size());
+    const auto m = static_cast<Eigen::Index>(ctrl.mvs.size());
+    const Eigen::Index rows = dm.rows();
+    Eigen::MatrixXd Psi(rows, n), Gb(rows, m);
+    Eigen::MatrixXd E = Eigen::MatrixXd::Zero(rows, p);
+    Eigen::MatrixXd Phi = Eigen::MatrixXd::Zero(rows, p);
+    for (int i = 0; i < dm.n_cv(); ++i) {
+      const CvSpec& cv = dm.cv(i);
+      Eigen::RowVectorXd CAk = r.C.row(i);               // Ch_i Ah^k
+      Eigen::MatrixXd Xs = Eigen::MatrixXd::Zero(n, m);  // Gamma_k Bh
+      for (int k = 1; k <= cv.prediction_horizon; ++k) {
+        const Eigen::Index row = dm.row_offset(i) + k - 1;
+        CAk = CAk * r.A;
+        Xs = r.A * Xs + r.B;
+        Psi.row(row) = CAk;
+        Gb.row(row) = r.C.row(i) * Xs;
+        E(row, i) = 1.0;
+        Phi(row, i) = pdt_value(cv.pdt_shape, cv.pdt_alpha, k, 1.0, 0.0);
+      }
+    }
+    Eigen::MatrixXd Sc = Eigen::MatrixXd::Zero(p, 2);  // controller CVs from plant outputs
+    for (Eigen::Index i = 0; i < p; ++i) Sc(i, ctrl.cvs[static_cast<std::size_t>(i)]) = 1.0;
+    Eigen::MatrixXd Tc = Eigen::MatrixXd::Zero(m, nd);  // controller MVs from u_prev
+    for (Eigen::Index j = 0; j < m; ++j) {
+      Tc(j, pos[static_cast<std::size_t>(ctrl.mvs[static_cast<std::size_t>(j)])]) = 1.0;
+    }
+    const Eigen::MatrixXd& K1 = dm.first_move_gain();
+    const Eigen::MatrixXd Gx = K1 * (Phi - E) * Sc * plant.C;
+    const Eigen::MatrixXd Gh = -K1 * (Psi - E * r.C);
+    const Eigen::MatrixXd Gu = -K1 * Gb * Tc;
+    const Eigen::MatrixXd Gsp = K1 * (Eigen::MatrixXd::Ones(rows, p) - Phi).cwiseProduct(E) * Sc;
+    const Eigen::MatrixXd TcT = Tc.transpose();
+    U.leftCols(np) += TcT * Gx;
+    U.middleCols(L.model_offset[c], n) += TcT * Gh;
+    U.middleCols(L.u_offset, nd) += TcT * Gu;
+    V += TcT * Gsp;
+  }
+
+  // X+ = A0 X + Bu u.
+  Eigen::MatrixXd A0 = Eigen::MatrixXd::Zero(N, N);
+  Eigen::MatrixXd Bu = Eigen::MatrixXd::Zero(N, nd);
+  A0.topLeftCorner(np, np) = plant.A;
+  for (Eigen::Index d = 0; d < nd; ++d) {
+    Bu.block(0, d, np, 1) = plant.B.col(L.driven_mvs[static_cast<std::size_t>(d)]);
+  }
+  for (std::size_t c = 0; c < ctrls.size(); ++c) {
+    const Realization& r = realizations[c];
+    A0.block(L.model_offset[c], L.model_offset[c], r.order(), r.order()) = r.A;
+    for (std::size_t j = 0; j < ctrls[c].mvs.size(); ++j) {
+      Bu.block(L.model_offset[c], pos[static_cast<std::size_t>(ctrls[c].mvs[j])], r.order(), 1) =
+          r.B.col(static_cast<Eigen::Index>(j));
+    }
+  }
+  Bu.bottomRows(nd).setIdentity();
+  L.A = A0 + Bu * U;
+  L.B = Bu * V;
+  L.Cy = Eigen::MatrixXd::Zero(2, N);
+  L.Cy.leftCols(np) = plant.C;
+  L.Cu = Eigen::MatrixXd::Zero(2, N);
+  L.Du = Eigen::MatrixXd::Zero(2, 2);
+  for (Eigen::Index d = 0; d < nd; ++d) {
+    L.Cu.row(L.driven_mvs[static_cast<std::size_t>(d)]) = U.row(d);
+    L.Du.row(L.driven_mvs[static_cast<std::size_t>(d)]) = V.row(d);
+  }
+  return L;
+}
+
+AnalysisResult analyze(const ControllerParams& params, const PlantStepModels& models, double ts_s,
+                       const DiscretePlant& plant, const RealizationOptions& options) {
+  const std::vector<DmcModel> dms = build_scheme_models(params, models, ts_s);
+  std::vector<Realization> rs;
+  rs.reserve(dms.size());
+  for (const DmcModel& dm : dms) rs.push_back(realize(dm, ts_s, options));
+  return analyze(params, models, ts_s, plant, std::move(rs));
+}
+
+AnalysisResult analyze(const ControllerParams& params, const PlantStepModels& models, double ts_s,
+                       const DiscretePlant& plant, std::vector<Realization> realizations) {
+  AnalysisResult res;
+  res.loop = build_closed_loop(params, models, ts_s, plant, realizations);
+  const ClosedLoop& L = res.loop;
+  const Eigen::Index N = L.A.rows();
+  const Eigen::Index np = L.plant_states;
+  const std::vector<SchemeController> ctrls = scheme_controllers(params.scheme);
+  res.poles = sorted_eigenvalues(L.A);
+
+  // Nominal loop on e = x - sum_c M_c xh_c = 0.
+  const Eigen::Index nr = N - np;
+  Eigen::MatrixXd T = Eigen::MatrixXd::Zero(N, nr);
+  T.bottomRows(nr).setIdentity();
+  res.embedding_residual = 0.0;
+  for (std::size_t c = 0; c < ctrls.size(); ++c) {
+    Eigen::MatrixXd M;
+    res.embedding_residual =
+        std::max(res.embedding_residual, embed(plant, realizations[c], ctrls[c], M));
+    T.block(0, L.model_offset[c] - np, np, M.cols()) = M;
+  }
+  res.exact_models = res.embedding_residual < kEmbeddingTolerance;
+
+  // The model integrator states: exact eigenvectors with eigenvalue 1 (rigid-body offset).
+  std::vector<Eigen::Index> keep;
+  const double scale = std::max(1.0, L.A.cwiseAbs().maxCoeff());
+  for (Eigen::Index s = 0; s < N; ++s) {
+    bool offset = false;
+    for (std::size_t c = 0; c < realizations.size(); ++c) {
+      const Realization& r = realizations[c];
+      const Eigen::Index first = L.model_offset[c] + r.era_order();
+      if (s >= first && s < L.model_offset[c] + r.order()) {
+        Eigen::VectorXd d = L.A.col(s);
+        d(s) -= 1.0;
+        offset = d.cwiseAbs().maxCoeff() <= kUnitColumnTolerance * scale;
+      }
+    }
+    if (!offset) keep.push_back(s);
+  }
+  const Eigen::MatrixXd Aq = L.A(keep, keep);
+  const std::vector<std::complex<double>> quotient = sorted_eigenvalues(Aq);
+
+  if (res.exact_models) {
+    const Eigen::MatrixXd Ared = L.A.bottomRows(nr) * T;
+    res.nominal_poles = sorted_eigenvalues(Ared);
+    res.spectral_radius = spectral_radius_of(res.nominal_poles);
+  } else {
+    res.nominal_poles = res.poles;
+    res.spectral_radius = spectral_radius_of(quotient);
+  }
+  const std::vector<std::complex<double>>& judged = res.exact_models ? res.nominal_poles : quotient;
+  res.vibration = pick_vibration(judged, ts_s, false);
+  res.dominant_vibration = pick_vibration(judged, ts_s, true);
+  res.stable = res.spectral_radius < 1.0 - kStabilityMargin;
+  res.realizations = std::move(realizations);
+  return res;
+}
+
+}  // namespace flexctl::mpc
