@@ -9,9 +9,10 @@
 #   PZT AO 1); motor amplifier 2.4 V/V limited to +-24 V and PZT amplifier 20 V/V limited to
 #   +-200 V (DESIGN.md section 7); sensor noise 0.5 mV rms on both inputs, seed 42.
 # - controller: the experiment's horizons P = 30 / 15 and nu = 3 / 2 (paper, section 5); Ts,
-#   sub-step, setpoint, PDT, bias correction and model length as in paper-simulation (DESIGN.md
-#   section 3); the vibration weight and the motor move suppression are tuned for the strain
-#   gauge (see the controller section). Constraints are on: per-sample rate limits equal to
+#   sub-step, setpoint, PDT and model length as in paper-simulation (DESIGN.md section 3); the
+#   vibration weight and the motor move suppression are tuned for the strain gauge (see the
+#   controller section). The correction is the input-disturbance observer, which holds the angle
+#   under a constant motor-side disturbance where the paper's bias leaves an offset. Constraints are on: per-sample rate limits equal to
 #   the amplifier limits, soft joint limits -10..100 deg and a soft vibration limit of 9 V, inside
 #   the supervisor's trip levels (120 deg, 9.5 V).
 # - supervisor and identification: the struct defaults.
@@ -66,7 +67,9 @@ controller:
   # rho_m = 2 are the tuning that keeps every scheme stable here (see flexctl simulate).
   output_weight: {theta: 1, vibration: 0.003}
   move_suppression: {motor: 2, pzt: 0.1}
-  correction: bias
+  # Offset-free on the integrating angle; noise model of the filter in controller.observer.
+  correction: observer
+  observer: {disturbance_noise_v: 1e-4, input_noise_v: 1e-3, sensor_noise_v: 5e-4}
   constraints:
     enabled: true
     motor_rate_v: 24

@@ -42,8 +42,12 @@ std::unique_ptr<mpc::Scheme> build_scheme(const config::Config& cfg, mpc::Scheme
                                           const mpc::PlantStepModels& models) {
   mpc::ControllerParams params = cfg.controller;
   params.scheme = kind;
+  mpc::ObserverSetup observer;
+  const hal::AnalogChannel& pot = cfg.daq.theta_in;
+  observer.adc_lsb_v =
+      cfg.daq.ideal ? 0.0 : (pot.max_v - pot.min_v) / std::ldexp(1.0, cfg.daq.resolution_bits);
   std::unique_ptr<mpc::Scheme> scheme =
-      mpc::make_scheme(params, models, period_s(cfg), theta_setpoint_v(cfg));
+      mpc::make_scheme(params, models, period_s(cfg), theta_setpoint_v(cfg), observer);
   // Above ~1e10 the gain loses digits to the LDLT solve; say so before the loop runs on it.
   constexpr double kIllConditioned = 1e10;
   const double cond = scheme->hessian_condition();

@@ -18,10 +18,6 @@ namespace flexctl::mpc {
 
 namespace {
 
-constexpr int kTheta = 0;
-constexpr int kMotor = 0;
-constexpr int kPzt = 1;
-
 /// Krylov steps used to fit the embedding of a model in the plant: 2 s at Ts = 10 ms, enough to
 /// see every beam mode turn through a good part of a period.
 constexpr Eigen::Index kEmbeddingSteps = 200;
@@ -29,12 +25,6 @@ constexpr Eigen::Index kEmbeddingSteps = 200;
 /// A column of Acl counts as a unit vector (an exact rigid-body offset state) within this
 /// relative tolerance; by construction it is exact to the last bit.
 constexpr double kUnitColumnTolerance = 1e-12;
-
-double sum_squares(const StepModel& m, int P) {
-  double s = 0.0;
-  for (int k = 1; k <= P; ++k) s += m.a(k) * m.a(k);
-  return s;
-}
 
 std::vector<std::complex<double>> sorted_eigenvalues(const Eigen::MatrixXd& A) {
   std::vector<std::complex<double>> out;
@@ -112,68 +102,6 @@ double embed(const DiscretePlant& plant, const Realization& r, const SchemeContr
 }
 
 }  // namespace
-
-std::vector<SchemeController> scheme_controllers(SchemeKind kind) {
-  const SchemeController motor_theta{{kTheta}, {kMotor}};
-  const SchemeController motor_both{{kTheta, 1}, {kMotor}};
-  const SchemeController pzt_vib{{1}, {kPzt}};
-  switch (kind) {
-    case SchemeKind::kNC:
-      return {motor_theta};
-    case SchemeKind::kMC:
-      return {motor_both};
-    case SchemeKind::kPC:
-      return {motor_theta, pzt_vib};
-    case SchemeKind::kMP:
-      return {motor_both, pzt_vib};
-    case SchemeKind::kMIMO:
-      return {SchemeController{{kTheta, 1}, {kMotor, kPzt}}};
-  }
-  throw std::invalid_argument("scheme_controllers: unknown scheme kind " +
-                              std::to_string(static_cast<int>(kind)));
-}
-
-std::vector<DmcModel> build_scheme_models(const ControllerParams& params,
-                                          const PlantStepModels& models, double ts_s) {
-  if (std::abs(models.ts_s - ts_s) > 1e-9 * ts_s) {
-    throw std::invalid_argument("step models were taken at Ts = " + std::to_string(models.ts_s) +
-                                " s but the loop runs at " + std::to_string(ts_s) + " s");
-  }
-  const int p_theta = params.prediction_horizon.theta;
-  const int p_vib = params.prediction_horizon.vibration;
-  const auto& pair = models.pair;
-  // The same construction as make_scheme (DESIGN.md section 3): lambda from each CV's own horizon.
-  const double lambda_m =
-      params.move_suppression.motor * sum_squares(pair[kTheta][kMotor], p_theta);
-  const double lambda_p = params.move_suppression.pzt * sum_squares(pair[1][kPzt], p_vib);
-  const double alpha_theta = pdt_alpha(ts_s, params.pdt.theta_tau_s);
-  const double alpha_vib = pdt_alpha(ts_s, params.pdt.vibration_tau_s);
-
-  std::vector<DmcModel> out;
-  for (const SchemeController& c : scheme_controllers(params.scheme)) {
-    std::vector<CvSpec> cvs;
-    for (const int cv : c.cvs) {
-      CvSpec s;
-      for (const int mv : c.mvs) {
-        s.models.push_back(pair[static_cast<std::size_t>(cv)][static_cast<std::size_t>(mv)]);
-      }
-      s.prediction_horizon = cv == kTheta ? p_theta : p_vib;
-      s.weight = cv == kTheta ? params.output_weight.theta : params.output_weight.vibration;
-      s.pdt_alpha = cv == kTheta ? alpha_theta : alpha_vib;
-      s.pdt_shape = params.pdt.shape;
-      cvs.push_back(std::move(s));
-    }
-    std::vector<MvSpec> mvs;
-    for (const int mv : c.mvs) {
-      MvSpec s;
-      s.move_horizon = mv == kMotor ? params.move_horizon.motor : params.move_horizon.pzt;
-      s.lambda = mv == kMotor ? lambda_m : lambda_p;
-      mvs.push_back(s);
-    }
-    out.emplace_back(std::move(cvs), std::move(mvs));
-  }
-  return out;
-}
 
 VibrationMode pole_mode(std::complex<double> p, double ts_s) noexcept {
   const std::complex<double> s = std::log(p) / ts_s;

@@ -1,6 +1,8 @@
 #include "flexctl/mpc/dmc.hpp"
 
+#include <algorithm>
 #include <stdexcept>
+#include <string>
 
 namespace flexctl::mpc {
 
@@ -28,9 +30,47 @@ DmcController::DmcController(const DmcModel& model, Correction correction)
   }
 }
 
+DmcController::DmcController(const DmcModel& model, DisturbanceObserver& observer,
+                             std::vector<int> observed_cvs)
+    : DmcController(model, Correction::kBias) {
+  correction_ = Correction::kObserver;
+  observer_ = &observer;
+  observed_ = std::move(observed_cvs);
+  r_ = Eigen::VectorXd::Zero(observer.n_cv());
+  bias_sum_ = Eigen::VectorXd::Zero(model.n_cv());
+  auto fail = [&](const std::string& what) {
+    throw std::invalid_argument("observer correction: " + what);
+  };
+  if (observed_.size() != static_cast<std::size_t>(model.n_cv())) {
+    fail(std::to_string(observed_.size()) + " entries in observed_cvs for " +
+         std::to_string(model.n_cv()) + " CVs");
+  }
+  std::vector<bool> seen(static_cast<std::size_t>(observer.n_cv()), false);
+  for (std::size_t i = 0; i < observed_.size(); ++i) {
+    const int o = observed_[i];
+    if (o < -1 || o >= observer.n_cv() || (o >= 0 && seen[static_cast<std::size_t>(o)])) {
+      fail("CV " + std::to_string(i) + " maps to observer output " + std::to_string(o) +
+           " (observer has " + std::to_string(observer.n_cv()) + ", each used once)");
+    }
+    if (o >= 0) {
+      seen[static_cast<std::size_t>(o)] = true;
+      if (observer.horizon() < model.cv(static_cast<int>(i)).prediction_horizon) {
+        fail("observer horizon " + std::to_string(observer.horizon()) + " is shorter than CV " +
+             std::to_string(i) + "'s prediction horizon " +
+             std::to_string(model.cv(static_cast<int>(i)).prediction_horizon));
+      }
+    }
+  }
+  if (std::find(seen.begin(), seen.end(), false) != seen.end()) {
+    fail("an observer output is not mapped to any CV");
+  }
+}
+
 void DmcController::reset(const Eigen::Ref<const Eigen::VectorXd>& y) noexcept {
   profiles_.reset(y);
+  if (observer_ != nullptr) observer_->reset();
   d_.setZero();
+  bias_sum_.setZero();
   ramp_.setZero();
   e_.setZero();
 }
@@ -41,10 +81,18 @@ void DmcController::correct(const Eigen::Ref<const Eigen::VectorXd>& y) noexcept
   for (int i = 0; i < model_->n_cv(); ++i) {
     d_(i) = y(i) - profiles_.at(i, 0);
     profiles_.add_correction(i, d_(i));
-    if (correction_ == Correction::kSlope && integrating_[static_cast<std::size_t>(i)]) {
+    const int o = observed(i);
+    if (o >= 0) {
+      // Every bias added so far shifted the whole profile alike, so y - (profile - their sum)
+      // is the deviation from the pure effect of the committed moves: the observer's input.
+      bias_sum_(i) += d_(i);
+      r_(o) = bias_sum_(i);
+    } else if (correction_ == Correction::kSlope && integrating_[static_cast<std::size_t>(i)]) {
       ramp_(i) += kRampFilterGain * (d_(i) - ramp_(i));
     }
   }
+  // A non-finite r leaves the estimate untouched; the scheme never passes one.
+  if (observer_ != nullptr) static_cast<void>(observer_->update(r_));
 }
 
 void DmcController::compute(const Eigen::Ref<const Eigen::VectorXd>& y,
@@ -54,7 +102,12 @@ void DmcController::compute(const Eigen::Ref<const Eigen::VectorXd>& y,
     const CvSpec& cv = model_->cv(i);
     const Eigen::Index off = model_->row_offset(i);
     for (int k = 1; k <= cv.prediction_horizon; ++k) {
-      const double f = predicted(i, k) + static_cast<double>(k) * ramp_(i);
+      const int o = observed(i);
+      // Observed CVs: the bias holds the present deviation and the observer adds how it will
+      // change, C ((A^k - I) z + Gamma_k B_m w): a ramp under a constant input disturbance.
+      const double f =
+          o >= 0 ? predicted(i, k) + observer_->correction(o, k) - observer_->correction(o, 0)
+                 : predicted(i, k) + static_cast<double>(k) * ramp_(i);
       e_(off + k - 1) = pdt_value(cv.pdt_shape, cv.pdt_alpha, k, y(i), y_sp(i)) - f;
     }
   }
@@ -63,6 +116,7 @@ void DmcController::compute(const Eigen::Ref<const Eigen::VectorXd>& y,
 
 void DmcController::commit(const Eigen::Ref<const Eigen::VectorXd>& du) noexcept {
   profiles_.commit(du);
+  if (observer_ != nullptr) observer_->advance();
 }
 
 }  // namespace flexctl::mpc

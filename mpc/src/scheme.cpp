@@ -60,6 +60,7 @@ constexpr int kPzt = 1;
 /// One DMC controller of a scheme and which plant CVs / MVs it sees.
 struct Loop {
   std::unique_ptr<DmcModel> model;
+  std::unique_ptr<DisturbanceObserver> observer;  // kObserver on a motor-driving controller
   std::unique_ptr<DmcController> controller;
   std::vector<int> cvs;  // plant CV index of each controller CV
   std::vector<int> mvs;  // plant MV index of each controller MV
@@ -158,75 +159,110 @@ double sum_squares(const StepModel& m, int P) {
 
 }  // namespace
 
-std::unique_ptr<Scheme> make_scheme(const ControllerParams& params, const PlantStepModels& models,
-                                    double ts_s, double theta_sp_v) {
-  const int p_theta = params.prediction_horizon.theta;
-  const int p_vib = params.prediction_horizon.vibration;
-  const auto& pair = models.pair;
+std::vector<SchemeController> scheme_controllers(SchemeKind kind) {
+  const SchemeController motor_theta{{kTheta}, {kMotor}};
+  const SchemeController motor_both{{kTheta, 1}, {kMotor}};
+  const SchemeController pzt_vib{{1}, {kPzt}};
+  switch (kind) {
+    case SchemeKind::kNC:
+      return {motor_theta};
+    case SchemeKind::kMC:
+      return {motor_both};
+    case SchemeKind::kPC:
+      return {motor_theta, pzt_vib};
+    case SchemeKind::kMP:
+      return {motor_both, pzt_vib};
+    case SchemeKind::kMIMO:
+      return {SchemeController{{kTheta, 1}, {kMotor, kPzt}}};
+  }
+  throw std::invalid_argument("scheme_controllers: unknown scheme kind " +
+                              std::to_string(static_cast<int>(kind)));
+}
+
+std::vector<DmcModel> build_scheme_models(const ControllerParams& params,
+                                          const PlantStepModels& models, double ts_s) {
   if (std::abs(models.ts_s - ts_s) > 1e-9 * ts_s) {
     throw std::invalid_argument("step models were taken at Ts = " + std::to_string(models.ts_s) +
                                 " s but the loop runs at " + std::to_string(ts_s) + " s");
   }
-  // DESIGN.md section 3: lambda from the step responses over each CV's own horizon, the same in
-  // every scheme so that results are comparable.
+  const int p_theta = params.prediction_horizon.theta;
+  const int p_vib = params.prediction_horizon.vibration;
+  const auto& pair = models.pair;
+  // The same construction as make_scheme (DESIGN.md section 3): lambda from each CV's own horizon.
   const double lambda_m =
       params.move_suppression.motor * sum_squares(pair[kTheta][kMotor], p_theta);
-  const double lambda_p = params.move_suppression.pzt * sum_squares(pair[kVib][kPzt], p_vib);
+  const double lambda_p = params.move_suppression.pzt * sum_squares(pair[1][kPzt], p_vib);
   const double alpha_theta = pdt_alpha(ts_s, params.pdt.theta_tau_s);
   const double alpha_vib = pdt_alpha(ts_s, params.pdt.vibration_tau_s);
 
-  auto cv_spec = [&](int cv, std::vector<int> mvs) {
-    CvSpec s;
-    for (const int mv : mvs) {
-      s.models.push_back(pair[static_cast<std::size_t>(cv)][static_cast<std::size_t>(mv)]);
+  std::vector<DmcModel> out;
+  for (const SchemeController& c : scheme_controllers(params.scheme)) {
+    std::vector<CvSpec> cvs;
+    for (const int cv : c.cvs) {
+      CvSpec s;
+      for (const int mv : c.mvs) {
+        s.models.push_back(pair[static_cast<std::size_t>(cv)][static_cast<std::size_t>(mv)]);
+      }
+      s.prediction_horizon = cv == kTheta ? p_theta : p_vib;
+      s.weight = cv == kTheta ? params.output_weight.theta : params.output_weight.vibration;
+      s.pdt_alpha = cv == kTheta ? alpha_theta : alpha_vib;
+      s.pdt_shape = params.pdt.shape;
+      cvs.push_back(std::move(s));
     }
-    s.prediction_horizon = cv == kTheta ? p_theta : p_vib;
-    s.weight = cv == kTheta ? params.output_weight.theta : params.output_weight.vibration;
-    s.pdt_alpha = cv == kTheta ? alpha_theta : alpha_vib;
-    s.pdt_shape = params.pdt.shape;
-    return s;
-  };
-  auto mv_spec = [&](int mv) {
-    MvSpec s;
-    s.move_horizon = mv == kMotor ? params.move_horizon.motor : params.move_horizon.pzt;
-    s.lambda = mv == kMotor ? lambda_m : lambda_p;
-    return s;
-  };
-  auto make_loop = [&](std::vector<int> cvs, std::vector<int> mvs) {
+    std::vector<MvSpec> mvs;
+    for (const int mv : c.mvs) {
+      MvSpec s;
+      s.move_horizon = mv == kMotor ? params.move_horizon.motor : params.move_horizon.pzt;
+      s.lambda = mv == kMotor ? lambda_m : lambda_p;
+      mvs.push_back(s);
+    }
+    out.emplace_back(std::move(cvs), std::move(mvs));
+  }
+  return out;
+}
+
+std::unique_ptr<Scheme> make_scheme(const ControllerParams& params, const PlantStepModels& models,
+                                    double ts_s, double theta_sp_v, const ObserverSetup& observer) {
+  std::vector<DmcModel> dms = build_scheme_models(params, models, ts_s);
+  const std::vector<SchemeController> ctrls = scheme_controllers(params.scheme);
+  std::vector<Loop> loops;
+  for (std::size_t c = 0; c < ctrls.size(); ++c) {
     Loop l;
-    std::vector<CvSpec> cv_specs;
-    for (const int cv : cvs) cv_specs.push_back(cv_spec(cv, mvs));
-    std::vector<MvSpec> mv_specs;
-    for (const int mv : mvs) mv_specs.push_back(mv_spec(mv));
-    l.model = std::make_unique<DmcModel>(std::move(cv_specs), std::move(mv_specs));
-    l.controller = std::make_unique<DmcController>(*l.model, params.correction);
-    l.cvs = std::move(cvs);
-    l.mvs = std::move(mvs);
+    l.model = std::make_unique<DmcModel>(std::move(dms[c]));
+    l.cvs = ctrls[c].cvs;
+    l.mvs = ctrls[c].mvs;
+    const bool drives_motor = std::find(l.mvs.begin(), l.mvs.end(), kMotor) != l.mvs.end();
+    if (params.correction == Correction::kObserver && drives_motor) {
+      // Only the integrating angle needs an offset-free correction (a constant v_m disturbance
+      // is a ramp there, and nothing at steady state on the vibration CV). A vibration CV in the
+      // same controller keeps the bias: what the other controller's v_p does to it is not in
+      // this controller's models and would otherwise be explained as v_m disturbance.
+      const auto theta_cv =
+          static_cast<int>(std::find(l.cvs.begin(), l.cvs.end(), kTheta) - l.cvs.begin());
+      std::vector<int> observed(l.cvs.size(), -1);
+      observed[static_cast<std::size_t>(theta_cv)] = 0;
+      ObserverParams op;
+      op.disturbance_mv =
+          static_cast<int>(std::find(l.mvs.begin(), l.mvs.end(), kMotor) - l.mvs.begin());
+      // Offset-free tracking is the point of choosing the observer: refuse rather than drop it.
+      op.require_disturbance = true;
+      op.disturbance_noise_v = params.observer.disturbance_noise_v;
+      op.input_noise_v = params.observer.input_noise_v;
+      op.sensor_noise_v = {params.observer.sensor_noise_v};
+      op.adc_lsb_v = observer.adc_lsb_v;
+      const Realization r = realize({l.model->cv(theta_cv).models}, ts_s, observer.realization);
+      l.observer =
+          std::make_unique<DisturbanceObserver>(r, l.model->cv(theta_cv).prediction_horizon, op);
+      l.controller = std::make_unique<DmcController>(*l.model, *l.observer, std::move(observed));
+    } else {
+      const Correction corr =
+          params.correction == Correction::kObserver ? Correction::kBias : params.correction;
+      l.controller = std::make_unique<DmcController>(*l.model, corr);
+    }
     l.y = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(l.cvs.size()));
     l.y_sp = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(l.cvs.size()));
     l.du = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(l.mvs.size()));
-    return l;
-  };
-
-  std::vector<Loop> loops;
-  switch (params.scheme) {
-    case SchemeKind::kNC:
-      loops.push_back(make_loop({kTheta}, {kMotor}));
-      break;
-    case SchemeKind::kMC:
-      loops.push_back(make_loop({kTheta, kVib}, {kMotor}));
-      break;
-    case SchemeKind::kPC:
-      loops.push_back(make_loop({kTheta}, {kMotor}));
-      loops.push_back(make_loop({kVib}, {kPzt}));
-      break;
-    case SchemeKind::kMP:
-      loops.push_back(make_loop({kTheta, kVib}, {kMotor}));
-      loops.push_back(make_loop({kVib}, {kPzt}));
-      break;
-    case SchemeKind::kMIMO:
-      loops.push_back(make_loop({kTheta, kVib}, {kMotor, kPzt}));
-      break;
+    loops.push_back(std::move(l));
   }
   return std::make_unique<ComposedScheme>(params.scheme, std::move(loops), theta_sp_v);
 }

@@ -167,7 +167,10 @@ TEST(ConfigPresets, LabRigCarriesDesignSection7) {
   EXPECT_EQ(c.controller.output_weight.vibration, 0.003);
   EXPECT_EQ(c.controller.move_suppression.motor, 2.0);
   EXPECT_EQ(c.controller.move_suppression.pzt, 0.1);
-  EXPECT_EQ(c.controller.correction, mpc::Correction::kBias);
+  EXPECT_EQ(c.controller.correction, mpc::Correction::kObserver);
+  EXPECT_EQ(c.controller.observer.disturbance_noise_v, 1e-4);
+  EXPECT_EQ(c.controller.observer.input_noise_v, 1e-3);
+  EXPECT_EQ(c.controller.observer.sensor_noise_v, 5e-4);
   const mpc::ConstraintParams& k = c.controller.constraints;
   EXPECT_TRUE(k.enabled);
   EXPECT_EQ(k.motor_rate_v, 24.0);
@@ -662,6 +665,9 @@ TEST(ConfigKeys, TheKeyListIsTheDocumentedOne) {
       "controller.move_suppression.motor",
       "controller.move_suppression.pzt",
       "controller.correction",
+      "controller.observer.disturbance_noise_v",
+      "controller.observer.input_noise_v",
+      "controller.observer.sensor_noise_v",
       "controller.constraints.enabled",
       "controller.constraints.motor_rate_v",
       "controller.constraints.pzt_rate_v",

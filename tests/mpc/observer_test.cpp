@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "flexctl/hal/beam_model.hpp"
+#include "flexctl/mpc/dmc.hpp"
 #include "support/alloc_counter.hpp"
 
 namespace flexctl::mpc {
@@ -247,6 +248,31 @@ TEST_F(ObserverTest, PerSampleCallsAreAllocationFreeAndRejectNonFiniteInput) {
   EXPECT_EQ(obs.disturbance(), w_before);
   EXPECT_TRUE(std::isnan(obs.correction(2, 0)));
   EXPECT_TRUE(std::isnan(obs.correction(0, kHorizon + 1)));
+}
+
+}  // namespace
+}  // namespace flexctl::mpc
+
+namespace flexctl::mpc {
+namespace {
+
+// The controller's observed-CV map is checked at setup: misuse is an exception, never a
+// silently ignored CV.
+TEST(DmcObserverCorrection, RejectsAMapThatDoesNotFitTheControllerOrTheObserver) {
+  const hal::BeamModel beam{hal::PlantParams{}};
+  const Eigen::MatrixXd sm = hal::step_responses(beam, hal::kMotorInput, kTs, kNm);
+  const StepModel theta(sm.col(hal::kThetaOutput), true);
+  const StepModel vib(sm.col(hal::kVibrationOutput), false);
+  CvSpec cv_theta{{theta}, 10, 1.0, 0.9, PdtShape::kFirstOrder};
+  CvSpec cv_vib{{vib}, 16, 1.0, 0.0, PdtShape::kFirstOrder};
+  const DmcModel model({cv_theta, cv_vib}, {MvSpec{2, 1e-3}});
+  DisturbanceObserver obs(realize({{theta}}, kTs), 10);
+  EXPECT_NO_THROW(DmcController(model, obs, {0, -1}));
+  EXPECT_THROW(DmcController(model, obs, {0}), std::invalid_argument);       // too short
+  EXPECT_THROW(DmcController(model, obs, {-1, -1}), std::invalid_argument);  // output unused
+  EXPECT_THROW(DmcController(model, obs, {0, 0}), std::invalid_argument);    // used twice
+  EXPECT_THROW(DmcController(model, obs, {1, -1}), std::invalid_argument);   // out of range
+  EXPECT_THROW(DmcController(model, obs, {-1, 0}), std::invalid_argument);   // horizon 10 < 16
 }
 
 }  // namespace

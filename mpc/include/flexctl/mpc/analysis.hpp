@@ -55,25 +55,6 @@ struct DiscretePlant {
   Eigen::MatrixXd C;  ///< 2 x n
 };
 
-/// The plant CVs and MVs one controller of a scheme sees (index 0 = theta / v_m, 1 = vibration /
-/// v_p), in the order `make_scheme` composes them.
-struct SchemeController {
-  std::vector<int> cvs;  ///< plant outputs, in the controller's CV order
-  std::vector<int> mvs;  ///< plant inputs, in the controller's MV order
-};
-
-/// The controllers of a scheme (paper section 4): NC {theta <- v_m}; MC {theta, vib <- v_m};
-/// PC {theta <- v_m} + {vib <- v_p}; MP {theta, vib <- v_m} + {vib <- v_p}; MIMO
-/// {theta, vib <- v_m, v_p}.
-[[nodiscard]] std::vector<SchemeController> scheme_controllers(SchemeKind kind);
-
-/// The DmcModel of every controller of `params.scheme`, built as `make_scheme` builds them:
-/// lambda_m = rho_m sum_{k<=P_theta} a_{theta,m,k}^2, lambda_p = rho_p sum_{k<=P_vib}
-/// a_{vib,p,k}^2, alpha = exp(-Ts / tau), Q per CV. @throws std::invalid_argument as DmcModel
-/// does, or when the models' Ts differs from ts_s.
-[[nodiscard]] std::vector<DmcModel> build_scheme_models(const ControllerParams& params,
-                                                        const PlantStepModels& models, double ts_s);
-
 /// The closed loop X+ = A X + B y_sp, X = [x_plant; xh_1; ...; xh_C; u_prev].
 struct ClosedLoop {
   Eigen::MatrixXd A;                       ///< N x N

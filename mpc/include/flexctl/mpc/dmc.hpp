@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "flexctl/mpc/dmc_model.hpp"
+#include "flexctl/mpc/observer.hpp"
 #include "flexctl/mpc/profile.hpp"
 
 namespace flexctl::mpc {
@@ -26,6 +27,17 @@ class DmcController {
   /// @throws std::invalid_argument for kObserver here.
   explicit DmcController(const DmcModel& model, Correction correction = Correction::kBias);
 
+  /// Observer correction on some CVs: `observed_cvs[i]` is the observer output of CV i, or -1
+  /// for a CV with the bias of Eqs. 30-31 alone. Every CV keeps the bias, which carries the
+  /// present deviation; for an observed CV the observer, fed the deviation from the pure effect
+  /// of the committed moves, adds its predicted change over the horizon (the ramp a constant
+  /// v_m disturbance makes on the integrating angle). The observer becomes this controller's
+  /// per-run state and must outlive it.
+  /// @throws std::invalid_argument unless observed_cvs has n_cv entries mapping every observer
+  /// output to exactly one CV, and the observer's horizon covers those CVs' prediction horizons.
+  DmcController(const DmcModel& model, DisturbanceObserver& observer,
+                std::vector<int> observed_cvs);
+
   [[nodiscard]] const DmcModel& model() const noexcept { return *model_; }
 
   /// Bumpless arm: every profile sample equals the measured output y (n_cv), no past moves.
@@ -34,7 +46,9 @@ class DmcController {
 
   /// Disturbance correction: d_i = y_i - yhat_i(t|t-1) added to CV i's whole profile; with
   /// kSlope, integrating CVs also extrapolate the filtered d as a ramp over the horizon (an input
-  /// disturbance on an integrating channel is a ramp at the output). @note Real-time safe.
+  /// disturbance on an integrating channel is a ramp at the output). With the observer,
+  /// r = y - yhat(t|t-1) is its measurement and d_i its filtered estimate of the present
+  /// deviation. @note Real-time safe.
   void correct(const Eigen::Ref<const Eigen::VectorXd>& y) noexcept;
 
   /// Unconstrained first moves du (n_mv) toward the setpoints y_sp (n_cv) from the corrected
@@ -48,7 +62,7 @@ class DmcController {
   void commit(const Eigen::Ref<const Eigen::VectorXd>& du) noexcept;
 
   /// Predicted output of CV i, k samples ahead (0 <= k <= min(max P + 1, Nm): the profiles'
-  /// exact read window), from past moves and corrections.
+  /// exact read window), from past moves and bias corrections (without the observer's change).
   /// @note Real-time safe.
   [[nodiscard]] double predicted(int i, Eigen::Index k) const noexcept;
 
@@ -58,10 +72,20 @@ class DmcController {
   /// Last correction d per CV (n_cv).
   [[nodiscard]] const Eigen::VectorXd& last_correction() const noexcept { return d_; }
 
+  /// The observer of the kObserver correction, else nullptr.
+  [[nodiscard]] const DisturbanceObserver* observer() const noexcept { return observer_; }
+
  private:
   const DmcModel* model_;
   PredictedProfiles profiles_;
   Correction correction_;
+  DisturbanceObserver* observer_ = nullptr;
+  std::vector<int> observed_;  // n_cv: observer output of each CV, -1 = bias (empty: none)
+  Eigen::VectorXd r_;          // observer n_cv: y - move-only profile of the observed CVs
+  Eigen::VectorXd bias_sum_;   // n_cv: sum of the biases folded into each observed profile
+  [[nodiscard]] int observed(int i) const noexcept {
+    return observed_.empty() ? -1 : observed_[static_cast<std::size_t>(i)];
+  }
   Eigen::VectorXd d_;     // n_cv
   Eigen::VectorXd ramp_;  // n_cv: filtered d per sample of integrating CVs (kSlope), else 0
   std::vector<bool> integrating_;  // n_cv: any of the CV's models integrates

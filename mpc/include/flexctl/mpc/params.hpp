@@ -62,16 +62,28 @@ enum class Correction : std::uint8_t {
   kObserver,  ///< steady-state Kalman filter with an input-disturbance state on v_m
 };
 
+/// Noise model of the `observer` correction's steady-state Kalman filter
+/// (`controller.observer.*`); only the ratios set the gain. The disturbance step trades how fast
+/// a v_m disturbance is taken out against how much sensor noise and ADC steps it turns into motor
+/// jitter: on lab-rig (0.5 mV rms, 16 bits) 2e-3 V per sample takes a 0.5 V step out within a
+/// second but leaves MP 0.10 mm of tip vibration at 14-15 s, 1e-4 leaves 0.023 mm (bias: 0.021)
+/// and still holds the angle within 0.01 deg 20 s after the step.
+struct ObserverTuning {
+  double disturbance_noise_v = 1e-4;  ///< random-walk step of the v_m disturbance [V / sample]
+  double input_noise_v = 1e-3;        ///< unmodelled noise on every MV driving the model [V]
+  double sensor_noise_v = 5e-4;       ///< potentiometer noise std dev [V]
+};
+
 /// Limits on the MVs and soft limits on the CVs (`controller.constraints.*`).
 struct ConstraintParams {
-  bool enabled = false;              ///< false = the paper's unconstrained law
-  double motor_rate_v = 1e9;         ///< |du_m| per sample at the actuator [V]
-  double pzt_rate_v = 1e9;           ///< |du_p| per sample at the actuator [V]
-  double theta_min_deg = -1e9;       ///< soft lower limit on the joint angle [deg]
-  double theta_max_deg = 1e9;        ///< soft upper limit on the joint angle [deg]
-  double vibration_limit_v = 1e9;    ///< soft |vibration signal| limit [V]
-  double soft_penalty = 1e4;         ///< exact (L1) penalty weight on soft-limit violations
-  int max_iterations = 50;           ///< active-set iteration cap per sample
+  bool enabled = false;            ///< false = the paper's unconstrained law
+  double motor_rate_v = 1e9;       ///< |du_m| per sample at the actuator [V]
+  double pzt_rate_v = 1e9;         ///< |du_p| per sample at the actuator [V]
+  double theta_min_deg = -1e9;     ///< soft lower limit on the joint angle [deg]
+  double theta_max_deg = 1e9;      ///< soft upper limit on the joint angle [deg]
+  double vibration_limit_v = 1e9;  ///< soft |vibration signal| limit [V]
+  double soft_penalty = 1e4;       ///< exact (L1) penalty weight on soft-limit violations
+  int max_iterations = 50;         ///< active-set iteration cap per sample
 };
 
 /// All controller settings.
@@ -84,6 +96,7 @@ struct ControllerParams {
   OutputWeights output_weight;
   MoveSuppression move_suppression;
   Correction correction = Correction::kBias;
+  ObserverTuning observer;
   ConstraintParams constraints;
 };
 

@@ -8,8 +8,12 @@
 #include <cstdint>
 #include <memory>
 #include <string_view>
+#include <vector>
 
+#include "flexctl/mpc/dmc_model.hpp"
+#include "flexctl/mpc/observer.hpp"
 #include "flexctl/mpc/params.hpp"
+#include "flexctl/mpc/realization.hpp"
 #include "flexctl/mpc/step_model.hpp"
 
 namespace flexctl::mpc {
@@ -61,10 +65,40 @@ class Scheme {
   [[nodiscard]] virtual double hessian_condition() const noexcept = 0;
 };
 
-/// Builds a scheme from step-response models and tuning. @throws std::invalid_argument naming
-/// the setting at fault. Not real-time safe.
+/// The plant CVs and MVs one controller of a scheme sees (index 0 = theta / v_m, 1 = vibration /
+/// v_p), in the order `make_scheme` composes them.
+struct SchemeController {
+  std::vector<int> cvs;  ///< plant outputs, in the controller's CV order
+  std::vector<int> mvs;  ///< plant inputs, in the controller's MV order
+};
+
+/// The controllers of a scheme (paper section 4): NC {theta <- v_m}; MC {theta, vib <- v_m};
+/// PC {theta <- v_m} + {vib <- v_p}; MP {theta, vib <- v_m} + {vib <- v_p}; MIMO
+/// {theta, vib <- v_m, v_p}.
+[[nodiscard]] std::vector<SchemeController> scheme_controllers(SchemeKind kind);
+
+/// The DmcModel of every controller of `params.scheme`, built as `make_scheme` builds them:
+/// lambda_m = rho_m sum_{k<=P_theta} a_{theta,m,k}^2, lambda_p = rho_p sum_{k<=P_vib}
+/// a_{vib,p,k}^2, alpha = exp(-Ts / tau), Q per CV. @throws std::invalid_argument as DmcModel
+/// does, or when the models' Ts differs from ts_s.
+[[nodiscard]] std::vector<DmcModel> build_scheme_models(const ControllerParams& params,
+                                                        const PlantStepModels& models, double ts_s);
+
+/// What the `observer` correction needs beyond the tuning: how to realise each motor-driving
+/// controller's own step models, and the ADC. Exact models realise to 1e-8 of their peak;
+/// identified ones need `realization.relative_threshold` above their noise floor (~1e-3).
+struct ObserverSetup {
+  RealizationOptions realization;
+  double adc_lsb_v = kDefaultAdcLsbV;  ///< ADC step on the potentiometer input [V]
+};
+
+/// Builds a scheme from step-response models and tuning. With `Correction::kObserver`, every
+/// controller that drives v_m gets a disturbance observer with the input disturbance on v_m; a
+/// controller of v_p alone (PC, MP) sees no integrating CV and keeps the bias of Eqs. 30-31.
+/// @throws std::invalid_argument naming the setting at fault. Not real-time safe.
 [[nodiscard]] std::unique_ptr<Scheme> make_scheme(const ControllerParams& params,
                                                   const PlantStepModels& models, double ts_s,
-                                                  double theta_sp_v);
+                                                  double theta_sp_v,
+                                                  const ObserverSetup& observer = {});
 
 }  // namespace flexctl::mpc
