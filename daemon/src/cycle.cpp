@@ -76,7 +76,10 @@ const CycleRecord& ControlCycle::step(const CycleInput& in) noexcept {
   }
   (void)supervisor_.check_inputs(r.read_status, in_, in.overrun);
 
-  if (arm_requested_) {
+  if (disarm_requested_) {
+    arm_requested_ = false;
+    supervisor_.disarm();
+  } else if (arm_requested_) {
     arm_requested_ = false;
     // Still SAFE here means this sample's input checks all passed.
     if (supervisor_.state() == SupervisorState::kSafe && supervisor_.arm()) {

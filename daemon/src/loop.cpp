@@ -349,15 +349,8 @@ void RtLoop::run_cycles() noexcept {
   // Sample 0 is one period after the start: the setup above has had time to settle.
   const std::int64_t t0 = rt::now_ns() + (stepped ? 0 : period);
   std::int64_t next = t0;
+  bool last_sample = false;
   for (;;) {
-    if (stop_requested()) {
-      exit_ = stop_.load(std::memory_order_relaxed) ? LoopExit::kStopRequested : LoopExit::kSignal;
-      return;
-    }
-    if (max_cycles_ != 0 && next_sample_ >= max_cycles_) {
-      exit_ = LoopExit::kDurationElapsed;
-      return;
-    }
     CycleInput in{.sample = next_sample_};
     if (stepped) {
       in.t_s = static_cast<double>(next_sample_) * period_s_;
@@ -380,6 +373,20 @@ void RtLoop::run_cycles() noexcept {
         next = wake;
       }
     }
+    // Decided after the wake, so a stop zeroes the outputs within one period, in a sample that
+    // is recorded: leaving after the last controlled sample would zero them in make_safe()
+    // unrecorded, and the telemetry would end on a driven row.
+    if (!last_sample) {
+      if (stop_requested()) {
+        exit_ =
+            stop_.load(std::memory_order_relaxed) ? LoopExit::kStopRequested : LoopExit::kSignal;
+        last_sample = true;
+      } else if (max_cycles_ != 0 && next_sample_ + 1 >= max_cycles_) {
+        exit_ = LoopExit::kDurationElapsed;
+        last_sample = true;
+      }
+      if (last_sample) cycle_.request_disarm();
+    }
     if (arm_request_.load(std::memory_order_relaxed) &&
         arm_request_.exchange(false, std::memory_order_acq_rel)) {
       cycle_.request_arm();
@@ -394,6 +401,7 @@ void RtLoop::run_cycles() noexcept {
       exit_ = LoopExit::kFault;
       return;
     }
+    if (last_sample) return;
     next += period;
   }
 }

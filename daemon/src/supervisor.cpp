@@ -135,6 +135,10 @@ bool Supervisor::arm() noexcept {
   return true;
 }
 
+void Supervisor::disarm() noexcept {
+  if (state_ == SupervisorState::kArmed) state_ = SupervisorState::kSafe;
+}
+
 Fault Supervisor::latch(const FaultInfo& info) noexcept {
   if (state_ == SupervisorState::kFault) return Fault::kNone;
   state_ = SupervisorState::kFault;

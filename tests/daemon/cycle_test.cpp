@@ -73,6 +73,49 @@ TEST(ControlCycleTest, ArmResetsBumplesslyAndCommitsWhatWasApplied) {
   EXPECT_EQ(scheme.resets(), 1u);  // arming once, not every sample
 }
 
+// The last sample of a run that no fault ended (loop.hpp): recorded, at 0 V, controller idle.
+TEST(ControlCycleTest, DisarmRequestMakesTheNextSampleARecordedSafeSampleAtZeroVolts) {
+  ScriptedDaq daq;
+  ProportionalScheme scheme;
+  ControlCycle cycle(daq, scheme, supervisor_params(), 5, SensorContext{});
+  cycle.request_arm();
+  for (std::uint64_t k = 0; k < 5; ++k) ASSERT_NE(cycle.step(at(k)).u_applied[0], 0.0) << k;
+  const std::uint64_t updates = scheme.updates();
+  const std::uint64_t reads = daq.reads();
+  cycle.request_disarm();
+  const CycleRecord& r = cycle.step(at(5));
+  EXPECT_EQ(daq.reads(), reads + 1);  // the stop sample still reads and checks its inputs
+  EXPECT_EQ(r.sample, 5u);
+  EXPECT_EQ(r.state, SupervisorState::kSafe);
+  EXPECT_EQ(r.fault, Fault::kNone);
+  EXPECT_FALSE(r.controlled);
+  EXPECT_EQ(r.u_applied[0], 0.0);
+  EXPECT_EQ(r.u_applied[1], 0.0);
+  EXPECT_EQ(r.write_status, hal::IoStatus::kOk);
+  EXPECT_EQ(scheme.updates(), updates);
+  EXPECT_TRUE(zero_from_read(daq, reads + 1));
+  EXPECT_EQ(cycle.history().snapshot().back().sample, 5u);
+  // Stopping is for good: an arm request after it is ignored.
+  cycle.request_arm();
+  EXPECT_EQ(cycle.step(at(6)).state, SupervisorState::kSafe);
+  EXPECT_EQ(scheme.resets(), 1u);
+}
+
+TEST(ControlCycleTest, FaultFoundInTheStopSampleStillLatches) {
+  ScriptedDaq daq(DaqScript{.fail_read_at = 4});
+  ProportionalScheme scheme;
+  ControlCycle cycle(daq, scheme, supervisor_params(), 5, SensorContext{});
+  cycle.request_arm();
+  for (std::uint64_t k = 0; k < 3; ++k) (void)cycle.step(at(k));
+  cycle.request_disarm();
+  const CycleRecord& r = cycle.step(at(3));
+  EXPECT_EQ(r.state, SupervisorState::kFault);
+  EXPECT_EQ(r.fault, Fault::kDaqReadError);
+  EXPECT_EQ(r.u_applied[0], 0.0);
+  EXPECT_EQ(cycle.fault_sample(), 3u);
+  EXPECT_EQ(cycle.state_before_fault(), SupervisorState::kArmed);
+}
+
 TEST(ControlCycleTest, ArmRequestIsRefusedWhenThatSampleFails) {
   ScriptedDaq daq(DaqScript{.fail_read_at = 2});
   ProportionalScheme scheme;

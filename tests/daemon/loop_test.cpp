@@ -35,6 +35,22 @@ bool eventually(Pred pred) {
   return true;
 }
 
+/// The last telemetry row is the loop's stop sample: recorded, SAFE, both outputs at 0 V.
+::testing::AssertionResult ends_on_a_safe_row(const test::Csv& csv) {
+  if (csv.rows.empty()) return ::testing::AssertionFailure() << "no rows";
+  const auto& last = csv.rows.back();
+  if (last[csv.column("status")] != "safe" || last[csv.column("v_m_v")] != "0" ||
+      last[csv.column("v_p_v")] != "0" || last[csv.column("dmc_status")] != "none") {
+    return ::testing::AssertionFailure()
+           << "last row (sample " << last[0] << ") is " << last[csv.column("status")] << " at v_m "
+           << last[csv.column("v_m_v")] << " V, v_p " << last[csv.column("v_p_v")] << " V";
+  }
+  if (csv.rows.size() >= 2 && csv.rows[csv.rows.size() - 2][csv.column("status")] != "armed") {
+    return ::testing::AssertionFailure() << "the row before the stop sample is not armed";
+  }
+  return ::testing::AssertionSuccess();
+}
+
 /// The exit path wrote 0 V after the last sample, and the loop had been driving before.
 ::testing::AssertionResult left_through_make_safe(const ScriptedDaq& daq) {
   const auto& log = daq.log();
@@ -105,12 +121,13 @@ TEST_F(RtLoopTest, SteppedRunEndsAtTheDurationThroughMakeSafe) {
   EXPECT_FALSE(std::filesystem::exists(out_ / "fault_report.txt"));
 
   const test::Csv csv = read_csv(loop.telemetry_path());
-  ASSERT_EQ(csv.rows.size(), 100u);
+  ASSERT_EQ(csv.rows.size(), 100u);  // the last of the 100 samples is the stop sample
   for (std::size_t k = 0; k < csv.rows.size(); ++k) {
     EXPECT_EQ(std::stoull(csv.rows[k][0]), k);
     EXPECT_DOUBLE_EQ(std::stod(csv.rows[k][csv.column("t_s")]), static_cast<double>(k) * 0.01);
   }
   EXPECT_EQ(csv.rows[0][csv.column("status")], "armed");
+  EXPECT_TRUE(ends_on_a_safe_row(csv));
   EXPECT_EQ(csv.trailer, "# dropped 0 records");
   EXPECT_EQ(s.telemetry_written, 100u);
 }
@@ -136,6 +153,7 @@ TEST_F(RtLoopTest, StopRequestEndsTheLoopThroughMakeSafe) {
   for (std::size_t i = 1; i < csv.rows.size(); ++i) {
     ASSERT_LT(std::stoull(csv.rows[i - 1][0]), std::stoull(csv.rows[i][0]));
   }
+  if (s.telemetry_dropped == 0) EXPECT_TRUE(ends_on_a_safe_row(csv));
   const LiveStatus live = loop.live_status();
   EXPECT_FALSE(live.running);
   EXPECT_EQ(live.u_applied[0], 0.0);
@@ -189,6 +207,12 @@ TEST_F(RtLoopTest, ExceptionInTheLoopThreadEndsThroughMakeSafe) {
   EXPECT_EQ(loop.last_fault()->info.fault, Fault::kInternalError);
   EXPECT_EQ(loop.last_fault()->detail, "hook failed on purpose");
   EXPECT_EQ(loop.last_fault()->cycles.size(), 20u);
+  // The exception path loses no telemetry: every sample is a row, the trailer is written.
+  const test::Csv csv = read_csv(loop.telemetry_path());
+  EXPECT_EQ(csv.rows.size(), 20u);
+  EXPECT_EQ(csv.rows.size(), loop.stats().cycles);
+  EXPECT_EQ(csv.trailer, "# dropped 0 records");
+  EXPECT_TRUE(std::filesystem::exists(out_ / "fault_report.txt"));
 }
 
 TEST_F(RtLoopTest, RealTimeRunReportsLatencyStatistics) {
@@ -216,6 +240,7 @@ TEST_F(RtLoopTest, RealTimeRunReportsLatencyStatistics) {
   }
   const test::Csv csv = read_csv(loop.telemetry_path());
   ASSERT_EQ(csv.rows.size(), 50u);
+  EXPECT_TRUE(ends_on_a_safe_row(csv));
   double previous = -1.0;
   for (const auto& row : csv.rows) {
     const double t = std::stod(row[csv.column("t_s")]);
@@ -296,6 +321,7 @@ TEST_P(SignalStopTest, SignalStopsARealTimeLoopCleanlyWithZeroOutputs) {
     const test::Csv csv = read_csv(loop.telemetry_path());
     EXPECT_EQ(csv.rows.size(), loop.stats().cycles);
     EXPECT_EQ(csv.trailer, "# dropped 0 records");
+    EXPECT_TRUE(ends_on_a_safe_row(csv));
   }
   struct sigaction after {};
   sigaction(sig, nullptr, &after);

@@ -58,6 +58,19 @@ TEST_F(SupervisorTest, StartsSafeArmsAndLatchesTheFirstFault) {
   EXPECT_EQ(s.state(), SupervisorState::kFault);
 }
 
+TEST_F(SupervisorTest, DisarmReturnsToSafeButNeverClearsAFault) {
+  Supervisor s = make();
+  s.disarm();  // SAFE stays SAFE
+  EXPECT_EQ(s.state(), SupervisorState::kSafe);
+  ASSERT_TRUE(s.arm());
+  s.disarm();
+  EXPECT_EQ(s.state(), SupervisorState::kSafe);
+  EXPECT_EQ(s.check_inputs(IoStatus::kReadError, inputs(0.1), false), Fault::kDaqReadError);
+  s.disarm();
+  EXPECT_EQ(s.state(), SupervisorState::kFault);
+  EXPECT_EQ(s.fault(), Fault::kDaqReadError);
+}
+
 TEST_F(SupervisorTest, FaultWhileSafeRefusesArming) {
   Supervisor s = make();
   EXPECT_EQ(s.check_inputs(IoStatus::kOk, inputs(theta_v(130.0)), false), Fault::kAngleLimit);

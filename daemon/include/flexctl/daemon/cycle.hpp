@@ -85,7 +85,8 @@ struct CycleOptions {
 /// One sample: `daq.read -> supervisor.check -> (armed: scheme.update) -> daq.write ->
 /// scheme.commit(applied) -> history.push -> telemetry.try_push`.
 ///
-/// Outputs are 0 V unless ARMED. The first failed check latches a fault and writes 0 V to
+/// Outputs are 0 V unless ARMED (SAFE writes 0 V through `daq.write`, which reports what the
+/// outputs really got). The first failed check latches a fault and writes 0 V to
 /// every output in that same sample (`daq.make_safe()`); every later sample keeps them at 0 V.
 /// Arming happens at the start of a sample whose input checks pass, after `request_arm()`; the
 /// scheme is reset from that sample's measurement (bumpless) and drives the same sample.
@@ -98,6 +99,13 @@ class ControlCycle {
   /// Asks to arm at the next sample. Refused there if a fault is latched or that sample's input
   /// checks fail. @note Real-time safe; same thread as step().
   void request_arm() noexcept { arm_requested_ = true; }
+
+  /// Ends control at the next sample, the last of a run that no fault ended: that sample still
+  /// reads and checks its inputs (a fault found there latches as usual), then the supervisor
+  /// returns to SAFE and the sample writes 0 V to every output and is recorded like any other,
+  /// so the telemetry ends on the outputs at rest. Arm requests are ignored from then on.
+  /// @note Real-time safe; same thread as step().
+  void request_disarm() noexcept { disarm_requested_ = true; }
 
   /// Runs one sample and returns its record (valid until the next call).
   /// @note Real-time safe: noexcept, allocation-free (tested).
@@ -132,6 +140,7 @@ class ControlCycle {
   CycleOptions options_;
   double theta_gain_v_per_rad_;
   bool arm_requested_ = false;
+  bool disarm_requested_ = false;
   CycleRecord rec_;
   hal::DaqInputs in_;
   std::uint64_t fault_sample_ = 0;

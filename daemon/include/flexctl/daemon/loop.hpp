@@ -9,6 +9,10 @@
 /// (joins, closes telemetry, writes the fault report) -> `stats()`, `last_fault()`. The loop
 /// ends on `request_stop()`, SIGINT/SIGTERM, the end of the requested duration, a supervisor
 /// fault or an exception in the thread; every one of these leaves through `daq.make_safe()`.
+/// A stop, a signal or the end of the duration takes effect in a sample, the last one: it reads
+/// and checks as usual, then writes 0 V to every output (supervisor back to SAFE) and is recorded,
+/// so the telemetry's last row shows the outputs at rest. A fault does the same in the sample
+/// that found it. `duration_s` runs round(duration_s / Ts) samples, the last of them at 0 V.
 ///
 /// Overrun: a sample whose deadline had already passed when the loop went to sleep for it (the
 /// previous sample's work ran past its period) or that woke more than one period late. Overruns
@@ -192,7 +196,7 @@ struct LoopHooks {
 /// Everything a run needs beyond the configuration sections.
 struct RunOptions {
   LoopMode mode = LoopMode::kRealTime;
-  double duration_s = 0.0;  ///< run length [s]; 0 = until stopped or faulted
+  double duration_s = 0.0;  ///< run length [s] (the last sample writes 0 V); 0 = until stopped
   SensorContext sensors;    ///< see `sensor_context(cfg)`
   /// The DAQ as a SimDaq, for the truth columns (nullptr on hardware). For a real-time run the
   /// caller also calls `set_real_time(true)` on it, so its slow-read faults really sleep.

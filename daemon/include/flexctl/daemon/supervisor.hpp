@@ -81,8 +81,9 @@ struct FaultInfo {
 };
 
 /// The safety supervisor. Lifecycle: built in SAFE; `arm()` moves to ARMED when nothing is
-/// latched; the first failed check latches FAULT for good. Checks run in every state: a broken
-/// sensor or a late loop trips a fault even while SAFE, so it is known before arming.
+/// latched, `disarm()` back to SAFE; the first failed check latches FAULT for good. Checks run in
+/// every state: a broken sensor or a late loop trips a fault even while SAFE, so it is known before
+/// arming.
 class Supervisor {
  public:
   /// @throws std::invalid_argument naming the setting (`supervisor.stuck_samples` (1) must be
@@ -97,6 +98,10 @@ class Supervisor {
   /// SAFE -> ARMED. Refused (returns false) when a fault is latched; true when already ARMED.
   /// @note Real-time safe.
   bool arm() noexcept;
+
+  /// ARMED -> SAFE, the end of a run that no fault ended; no effect in SAFE or FAULT (a latched
+  /// fault stays latched). @note Real-time safe.
+  void disarm() noexcept;
 
   /// Checks one sample's inputs and timing: DAQ read status, rails, finiteness, angle and
   /// vibration limits, stuck inputs, overrun bursts. Returns the fault this call latched, or
