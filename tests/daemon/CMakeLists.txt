@@ -33,3 +33,23 @@ flexctl_add_test(daemon_service_test
   SOURCES service_test.cpp
   LIBS flexctl::daemon
   LABELS unit)
+
+# The real `flexctl run --backend sim` binary in real time, one ctest case per way a run ends
+# (issue 7): every sim.fault kind per channel, the angle and vibration limits, SIGINT/SIGTERM
+# mid-run, a clean end, safe-outputs, and the 60 s hardware-in-the-loop run (label hil).
+find_package(Python3 REQUIRED COMPONENTS Interpreter)
+set(flexctl_run_e2e_cases
+  clean_end sigint sigterm
+  stuck_theta stuck_strain rail_theta rail_strain nan_theta nan_strain
+  read_error write_error slow_read angle_limit vibration_limit
+  safe_outputs)
+foreach(case ${flexctl_run_e2e_cases})
+  add_test(NAME daemon_run_e2e_${case}
+    COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/run_e2e.py $<TARGET_FILE:flexctl>
+      ${case})
+  set_tests_properties(daemon_run_e2e_${case} PROPERTIES LABELS "e2e" TIMEOUT 150)
+endforeach()
+add_test(NAME daemon_run_hil_60s
+  COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/run_e2e.py $<TARGET_FILE:flexctl>
+    hil_60s)
+set_tests_properties(daemon_run_hil_60s PROPERTIES LABELS "e2e;hil" TIMEOUT 300)
