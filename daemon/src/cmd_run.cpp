@@ -13,6 +13,7 @@
 #include <thread>
 
 #include "flexctl/daemon/commands.hpp"
+#include "flexctl/daemon/fault_report.hpp"
 #include "flexctl/daemon/json.hpp"
 #include "flexctl/daemon/loop.hpp"
 #include "flexctl/daemon/metrics.hpp"
@@ -123,8 +124,16 @@ int cmd_run(const config::Config& cfg, const RunCommandOptions& opt) {
   }
   if (!stats.telemetry_error.empty()) spdlog::error("telemetry: {}", stats.telemetry_error);
   if (loop.last_fault()) {
-    spdlog::error("fault {}: outputs set to 0 V; report {}", to_string(stats.fault),
-                  loop.fault_report_path().string());
+    const FaultReport& f = *loop.last_fault();
+    if (outputs_zeroed(f)) {
+      spdlog::error("fault {}; outputs set to 0 V; report {}", describe(f.info),
+                    loop.fault_report_path().string());
+    } else {
+      spdlog::critical(
+          "fault {}; writing 0 V failed, the outputs may still be driven: switch the amplifiers "
+          "off or run flexctl safe-outputs; report {}",
+          describe(f.info), loop.fault_report_path().string());
+    }
   }
 
   std::optional<RunMetrics> metrics;

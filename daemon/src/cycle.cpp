@@ -13,6 +13,27 @@ namespace {
 constexpr double kRadToDeg = 180.0 / std::numbers::pi;
 constexpr double kMetresToMm = 1e3;
 constexpr double kNsToUs = 1e-3;
+
+bool written(hal::IoStatus s) noexcept {
+  return s == hal::IoStatus::kOk || s == hal::IoStatus::kSaturated;
+}
+
+// Writes 0 V to every output. `applied` is 0 V once a write went through; when none did, it is
+// what the backend says the outputs still hold (the sim: the last outputs, which a failed write
+// leaves on the amplifiers; hardware: NaN, unknown). Recording 0 V regardless would claim a
+// safe state that a failing card never reached.
+hal::IoStatus zero_outputs(hal::Daq& daq, mpc::Vec2& applied) noexcept {
+  hal::IoStatus s = daq.make_safe();
+  if (written(s)) {
+    applied = {0.0, 0.0};
+    return s;
+  }
+  // Once more, through write(), which also reports what the outputs hold when it fails.
+  hal::DaqOutputs held;
+  s = daq.write(hal::DaqOutputs{}, held);
+  applied = written(s) ? mpc::Vec2{0.0, 0.0} : mpc::Vec2{held.v_m_v, held.v_p_v};
+  return s;
+}
 }  // namespace
 
 CycleHistory::CycleHistory(int capacity) {
@@ -95,16 +116,15 @@ const CycleRecord& ControlCycle::step(const CycleInput& in) noexcept {
 
   if (supervisor_.state() == SupervisorState::kFault) {
     // Same sample as the failed check: nothing the controller computed reaches an amplifier.
-    r.write_status = daq_.make_safe();
-    r.u_applied = {0.0, 0.0};
+    r.write_status = zero_outputs(daq_, r.u_applied);
   } else {
     const hal::DaqOutputs cmd{.v_m_v = r.u_cmd[0], .v_p_v = r.u_cmd[1]};
     hal::DaqOutputs applied;
     r.write_status = daq_.write(cmd, applied);
     r.u_applied = {applied.v_m_v, applied.v_p_v};
     if (supervisor_.check_write(r.write_status, r.u_applied) != Fault::kNone) {
-      (void)daq_.make_safe();
-      r.u_applied = {0.0, 0.0};
+      // write_status keeps the failed write's status: it is what the fault names.
+      (void)zero_outputs(daq_, r.u_applied);
     } else if (supervisor_.state() == SupervisorState::kArmed) {
       // The profile learns the move really applied, never the unclipped one.
       scheme_.commit(r.u_applied);

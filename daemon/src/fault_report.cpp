@@ -33,6 +33,24 @@ FaultReport make_fault_report(const ControlCycle& cycle, std::string detail) {
   return r;
 }
 
+namespace {
+
+const CycleRecord* faulted_cycle(const FaultReport& r) noexcept {
+  for (auto it = r.cycles.rbegin(); it != r.cycles.rend(); ++it) {
+    if (it->sample == r.sample) return &*it;
+  }
+  return nullptr;
+}
+
+}  // namespace
+
+bool outputs_zeroed(const FaultReport& r) noexcept {
+  // A fault from outside the cycle (the loop wrapper's exception path) has no record of its
+  // own; the trip wrote 0 V.
+  const CycleRecord* c = faulted_cycle(r);
+  return c == nullptr || (c->u_applied[0] == 0.0 && c->u_applied[1] == 0.0);
+}
+
 std::string describe(const FaultInfo& i) {
   const std::string name(to_string(i.fault));
   const std::string ch(to_string(i.channel));
@@ -83,7 +101,15 @@ std::string format_fault_report(const FaultReport& r, bool theta_is_truth) {
   s += "sample: " + std::to_string(r.sample) + "\n";
   s += "t_s: " + num(r.t_s) + "\n";
   s += "state_before: " + std::string(to_string(r.state_before)) + "\n";
-  s += "outputs: 0 V written to every output in sample " + std::to_string(r.sample) + "\n";
+  if (outputs_zeroed(r)) {
+    s += "outputs: 0 V written to every output in sample " + std::to_string(r.sample) + "\n";
+  } else {
+    const CycleRecord& c = *faulted_cycle(r);
+    s += "outputs: writing 0 V failed in sample " + std::to_string(r.sample) + " (" +
+         std::string(hal::to_string(c.write_status)) + "); the outputs may still be driven (v_m " +
+         num(c.u_applied[0]) + " V, v_p " + num(c.u_applied[1]) +
+         " V; nan: unknown): switch the amplifiers off or run flexctl safe-outputs\n";
+  }
   s += "cycles: " + std::to_string(r.cycles.size()) + " (oldest first)\n";
   s += csv_header_row();
   s += '\n';

@@ -158,6 +158,8 @@ TEST(ControlCycleTest, DaqFailingOnCycleThreeLeavesZeroVoltsAndThreeCycleRecord)
   EXPECT_NE(text.find("description: daq_read_error: DAQ returned read_error"), std::string::npos);
   EXPECT_NE(text.find("sample: 2\n"), std::string::npos);
   EXPECT_NE(text.find("cycles: 3 (oldest first)\n"), std::string::npos);
+  EXPECT_TRUE(outputs_zeroed(report));
+  EXPECT_NE(text.find("outputs: 0 V written to every output in sample 2\n"), std::string::npos);
   std::istringstream lines(text);
   std::string line;
   int rows = 0;
@@ -179,6 +181,37 @@ TEST(ControlCycleTest, DaqFailingOnCycleThreeLeavesZeroVoltsAndThreeCycleRecord)
   std::stringstream content;
   content << f.rdbuf();
   EXPECT_EQ(content.str().substr(content.str().find("fault:")), text.substr(text.find("fault:")));
+}
+
+// A card that takes no write at all, 0 V included: the record and the report must not claim
+// 0 V on outputs that still hold the last move.
+TEST(ControlCycleTest, FailedZeroingRecordsTheHeldOutputsNotZeroVolts) {
+  ScriptedDaq daq(DaqScript{.dead_outputs_from = 6});
+  ProportionalScheme scheme;
+  ControlCycle cycle(daq, scheme, supervisor_params(), 5, SensorContext{});
+  cycle.request_arm();
+  std::uint64_t k = 0;
+  mpc::Vec2 held{};
+  while (!cycle.faulted() && k < 10) {
+    const CycleRecord& r = cycle.step(at(k++));
+    if (!cycle.faulted()) held = r.u_applied;
+  }
+  ASSERT_TRUE(cycle.faulted());
+  EXPECT_EQ(cycle.supervisor().fault(), Fault::kDaqWriteError);
+  const CycleRecord& last = cycle.last();
+  EXPECT_EQ(last.write_status, hal::IoStatus::kWriteError);
+  ASSERT_NE(held[0], 0.0);
+  EXPECT_EQ(last.u_applied[0], held[0]);
+  EXPECT_EQ(last.u_applied[1], held[1]);
+
+  const FaultReport report = make_fault_report(cycle);
+  EXPECT_FALSE(outputs_zeroed(report));
+  const std::string text = format_fault_report(report, false);
+  EXPECT_NE(text.find("outputs: writing 0 V failed in sample 5 (write_error); the outputs may "
+                      "still be driven"),
+            std::string::npos)
+      << text;
+  EXPECT_EQ(text.find("0 V written to every output"), std::string::npos) << text;
 }
 
 TEST(ControlCycleTest, HistoryKeepsTheLastNCyclesOldestFirst) {

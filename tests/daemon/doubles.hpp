@@ -21,6 +21,9 @@ struct DaqScript {
   std::uint64_t fail_read_at = 0;  ///< this read and later return `read_failure`
   hal::IoStatus read_failure = hal::IoStatus::kReadError;
   std::uint64_t fail_write_at = 0;  ///< this write (not make_safe) returns kWriteError
+  /// From this non-zero write on, every write fails, 0 V included, and the outputs keep what they
+  /// last got (a card that stopped taking writes, like the sim's write_error fault).
+  std::uint64_t dead_outputs_from = 0;
   std::uint64_t nan_theta_at = 0;   ///< theta reads NaN from this read on
   std::uint64_t rail_theta_at = 0;  ///< theta sits at the rail from this read on
   std::uint64_t stuck_from = 0;     ///< both inputs freeze from this read on
@@ -97,6 +100,11 @@ class ScriptedDaq final : public hal::Daq {
     const bool is_zero = motor_daq_v == 0.0 && pzt_daq_v == 0.0;
     if (!is_zero) ++writes_;
     if (log_.size() < log_.capacity()) log_.push_back({reads_, motor_daq_v, pzt_daq_v});
+    if (script_.dead_outputs_from != 0 && writes_ >= script_.dead_outputs_from) {
+      motor_applied = motor_v_ / amplifiers().motor.gain_v_per_v;
+      pzt_applied = pzt_v_ / amplifiers().pzt.gain_v_per_v;
+      return hal::IoStatus::kWriteError;
+    }
     if (!is_zero && script_.fail_write_at != 0 && writes_ == script_.fail_write_at) {
       motor_applied = 0.0;
       pzt_applied = 0.0;

@@ -106,8 +106,8 @@ class Telemetry:
         return [int(r["sample"]) for r in self.rows]
 
 
-def check_csv(tel, loop):
-    """The telemetry is complete and ends at rest; returns the last row."""
+def check_csv(tel, loop, at_rest=True):
+    """The telemetry is complete and, unless told otherwise, ends at rest; returns the last row."""
     demand(tel.rows, "telemetry has no rows")
     s = tel.samples()
     demand(s == list(range(s[0], s[0] + len(s))) and s[0] == 0,
@@ -118,7 +118,7 @@ def check_csv(tel, loop):
            f"{len(tel.rows)} rows for {loop['cycles']} cycles in --json")
     last = tel.rows[-1]
     vm, vp = float(last["v_m_v"]), float(last["v_p_v"])
-    demand(abs(vm) <= ZERO_MOTOR_V and abs(vp) <= ZERO_PZT_V,
+    demand(not at_rest or abs(vm) <= ZERO_MOTOR_V and abs(vp) <= ZERO_PZT_V,
            f"last row (sample {last['sample']}, status {last['status']}) is not at 0 V: "
            f"v_m {vm} V, v_p {vp} V")
     # The run really drove the outputs before it ended (else 0 V at the end proves nothing).
@@ -161,14 +161,14 @@ def check_no_fault_report(out_dir, loop, rc, err, exit_reason):
            "a fault report after a clean end")
 
 
-def check_fault(flexctl, out_dir, args, fault, names=None):
+def check_fault(flexctl, out_dir, args, fault, names=None, zeroed=True):
     rc, out, err = run(flexctl, args)
     demand(rc == 3, f"exit code {rc}, expected 3 (fault); stderr: {err}")
     loop = parse_json(out, err)["loop"]
     demand(loop["exit"] == "fault" and loop["fault"] == fault,
            f"--json loop exit {loop['exit']} fault {loop['fault']}, expected fault {fault}")
     tel = Telemetry(os.path.join(out_dir, "telemetry.csv"))
-    last = check_csv(tel, loop)
+    last = check_csv(tel, loop, at_rest=zeroed)
     demand(last["status"] == "fault" and last["fault"] == fault,
            f"last row status {last['status']} fault {last['fault']}, expected fault {fault}")
     demand(all(r["fault"] == "none" for r in tel.rows[:-1]),
@@ -203,21 +203,39 @@ def check_fault(flexctl, out_dir, args, fault, names=None):
            f"{[r['sample'] for r in hist][-3:]}, not the {expected} up to {fault_sample}")
     demand(hist == tel.rows[-expected:], "report cycles differ from the telemetry rows")
 
-    # The log says which fault it was and where the report is.
-    demand(f"fault {fault}" in err and path in err, f"log lacks the fault or the report: {err}")
+    outputs = keys.get("outputs", "")
+    if zeroed:
+        demand(outputs == f"0 V written to every output in sample {fault_sample}",
+               f"report outputs line {outputs!r}")
+    else:
+        demand(outputs.startswith(f"writing 0 V failed in sample {fault_sample}"),
+               f"report outputs line {outputs!r} does not say that zeroing failed")
+
+    # The log says which fault it was, whether the outputs are at 0 V, and where the report is.
+    demand(f"fault {fault}: " in err and path in err, f"log lacks the fault or the report: {err}")
+    demand(("outputs set to 0 V" in err) == zeroed and ("writing 0 V failed" in err) != zeroed,
+           f"log misstates the outputs: {err}")
     print(f"{fault} in sample {fault_sample} (t {last['t_s']} s); "
           f"{err.strip().splitlines()[-1]}")
     return tel
 
 
-def case_sim_fault(kind, channel=None, fault=None, at_s=1.0, **more):
+def case_sim_fault(kind, channel=None, fault=None, at_s=1.0, zeroed=True, **more):
     def case(flexctl, out_dir):
         extra = sets(sim__fault__kind=kind, sim__fault__at_s=at_s, **more)
         if channel is not None:
             extra += sets(sim__fault__channel=channel)
         # The supervisor calls the strain input the vibration channel.
         named = {"theta": " theta input ", "strain": " vibration input "}.get(channel)
-        check_fault(flexctl, out_dir, base_args(out_dir, 5, *extra), fault, named)
+        tel = check_fault(flexctl, out_dir, base_args(out_dir, 5, *extra), fault, named, zeroed)
+        if not zeroed:
+            # The card took no write from the fault on: the last row records the outputs it
+            # kept, those of the sample before, not a 0 V it never reached.
+            last, before = tel.rows[-1], tel.rows[-2]
+            demand((last["v_m_v"], last["v_p_v"]) == (before["v_m_v"], before["v_p_v"]),
+                   f"last row v_m {last['v_m_v']} v_p {last['v_p_v']}, the outputs held "
+                   f"v_m {before['v_m_v']} v_p {before['v_p_v']}")
+            demand(last["write_io"] == "write_error", f"last row write_io {last['write_io']}")
     return case
 
 
@@ -327,7 +345,10 @@ CASES = {
     "nan_strain": case_sim_fault("nan", "strain", "non_finite_input"),
     # Read and write errors fail the whole DAQ transfer: sim.fault.channel does not apply.
     "read_error": case_sim_fault("read_error", None, "daq_read_error"),
-    "write_error": case_sim_fault("write_error", None, "daq_write_error"),
+    # The sim's write_error is permanent: no write reaches the amplifiers, 0 V neither, so this
+    # process cannot zero them (ExecStopPost safe-outputs, a fresh process, is the remedy) and
+    # must say so instead of recording 0 V.
+    "write_error": case_sim_fault("write_error", None, "daq_write_error", zeroed=False),
     # Every read from 1 s on takes 25 ms, 2.5 periods: every wake is late, 5 in a row trip.
     "slow_read": case_sim_fault("slow_read", None, "overrun_burst", sim__fault__slow_read_ms=25,
                                 loop__overrun_burst=5),

@@ -22,6 +22,8 @@ namespace flexctl::daemon {
 class TelemetryWriter;
 
 /// Everything one sample did, fixed-size and trivially copyable (it crosses the SPSC ring).
+/// After a fault `u_applied` is 0 V, unless the zeroing write failed too: then it is what the
+/// backend says the outputs still hold (NaN: unknown).
 struct CycleRecord {
   static constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
@@ -87,7 +89,8 @@ struct CycleOptions {
 ///
 /// Outputs are 0 V unless ARMED (SAFE writes 0 V through `daq.write`, which reports what the
 /// outputs really got). The first failed check latches a fault and writes 0 V to
-/// every output in that same sample (`daq.make_safe()`); every later sample keeps them at 0 V.
+/// every output in that same sample (`daq.make_safe()`, tried once more through `daq.write` if
+/// it fails); every later sample keeps them at 0 V.
 /// Arming happens at the start of a sample whose input checks pass, after `request_arm()`; the
 /// scheme is reset from that sample's measurement (bumpless) and drives the same sample.
 class ControlCycle {

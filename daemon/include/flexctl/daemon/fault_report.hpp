@@ -27,6 +27,10 @@ struct FaultReport {
 /// The report of a faulted cycle (its latched fault and history). @note Not real-time safe.
 [[nodiscard]] FaultReport make_fault_report(const ControlCycle& cycle, std::string detail = {});
 
+/// Whether the faulted sample got 0 V onto every output. False when the zeroing write failed as
+/// well (a DAQ write fault): the outputs may still be driven. @note Not real-time safe.
+[[nodiscard]] bool outputs_zeroed(const FaultReport& report) noexcept;
+
 /// One line with the fault and its numbers, e.g.
 /// `angle_limit: |theta| = 121.3 deg exceeds 120 deg`. @note Not real-time safe.
 [[nodiscard]] std::string describe(const FaultInfo& info);
