@@ -165,7 +165,8 @@ TEST(AllocationContractTest, LoopThreadCounterCatchesAnAllocatingScheme) {
   rt_loop.arm();
   rt_loop.start();
   ASSERT_EQ(rt_loop.wait(), LoopExit::kDurationElapsed);
-  EXPECT_GE(count.allocations, 100u);  // one per armed cycle
+  // One per armed cycle: 99 of the 100, the last being the stop sample at 0 V (SAFE).
+  EXPECT_GE(count.allocations, 99u);
 }
 
 }  // namespace
