@@ -4,7 +4,7 @@
 
 usage: e2e_flexctl.py FLEXCTL FAKE_PRELOAD CALIBRATION_FILE CASE
 
-CASE is one of: metrics, read_eio, write_eio, rail, missing_device, bad_channel.
+CASE is one of: metrics, read_eio, write_eio, rail, missing_device, bad_channel, safe_outputs.
 Exit 0 when the case behaves as specified, 1 (with the reason) when not.
 """
 import csv
@@ -50,10 +50,15 @@ def fail(msg):
 
 def check_zero_at_exit(out_dir, rows, faulted=True):
     last = rows[-1]
-    # After a fault the faulted sample itself is recorded at 0 V; a clean end zeroes the outputs
-    # after its last sample, which the fake's pins show below.
+    # After a fault the faulted sample itself is recorded at 0 V; a clean end records its last
+    # sample as a SAFE one that wrote 0 V, with what the card made of it: 0 V between two codes
+    # plus the calibrated offset (the pins' bound below) times the amplifier gain.
     if faulted and (abs(float(last["v_m_v"])) > 0.0 or abs(float(last["v_p_v"])) > 0.0):
         return f"last telemetry row is not 0 V: v_m {last['v_m_v']} v_p {last['v_p_v']}"
+    if not faulted and (last["status"] != "safe" or abs(float(last["v_m_v"])) > 1.5 * LSB_V * 2.4
+                        or abs(float(last["v_p_v"])) > 1.5 * LSB_V * 20.0):
+        return (f"last telemetry row is {last['status']} at v_m {last['v_m_v']} "
+                f"v_p {last['v_p_v']}, not a safe row at 0 V")
     with open(os.path.join(out_dir, "ao.log")) as f:
         closes = [line.split() for line in f if line.startswith("close")]
     if not closes:
@@ -119,6 +124,28 @@ def case_fault(flexctl, preload, cal, tmp, **fake_env):
     return fail(err) if err else 0
 
 
+def case_safe_outputs(flexctl, preload, cal, tmp):
+    # The board powers up with its outputs driven (about +5.9 V and -7.3 V), as a process that
+    # died mid-run would leave them: pins at 0 V on close prove that this process wrote them.
+    c = run(flexctl, ["safe-outputs", "--backend", "comedi", "--set",
+                      f"daq.calibration_file={cal}", "--log-level", "info"],
+            comedi_env(preload, tmp, FAKECOMEDI_AO_CODES="0=52000,1=9000"))
+    if c.returncode != 0:
+        return fail(f"safe-outputs exited {c.returncode}: {c.stderr}")
+    if "0 V written to every output (comedi)" not in c.stderr:
+        return fail(f"safe-outputs log: {c.stderr}")
+    with open(os.path.join(tmp, "ao.log")) as f:
+        closes = [line.split() for line in f if line.startswith("close")]
+    if len(closes) != 1:
+        return fail(f"expected one close of the device, the fake saw {len(closes)}")
+    pins = {kv.split("=")[0]: float(kv.split("=")[1]) for kv in closes[0][1:]}
+    # Half a code of 0 V between two codes, plus the board's corrected offset within one code.
+    if abs(pins["ao0"]) > 1.5 * LSB_V or abs(pins["ao1"]) > 1.5 * LSB_V:
+        return fail(f"the fake's AO pins read {pins} after safe-outputs, not 0 V")
+    print(f"{c.stderr.strip()}; pins {pins}")
+    return 0
+
+
 def case_refused(flexctl, preload, cal, tmp, expect, *more):
     c = run(flexctl, comedi_args(cal, tmp, 1, *more), comedi_env(preload, tmp))
     if c.returncode != 2:
@@ -143,6 +170,8 @@ def main(argv):
             return case_fault(flexctl, preload, cal, tmp, FAKECOMEDI_INJECT="write:EIO:after=50")
         if case == "rail":
             return case_fault(flexctl, preload, cal, tmp, FAKECOMEDI_AI="0=10.5")
+        if case == "safe_outputs":
+            return case_safe_outputs(flexctl, preload, cal, tmp)
         if case == "missing_device":
             return case_refused(flexctl, preload, cal, tmp, "/dev/comedi7",
                                 "--set", "daq.device=/dev/comedi7")

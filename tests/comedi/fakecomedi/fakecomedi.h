@@ -50,6 +50,8 @@
  *                          (read = INSN_READ on the AI subdevice, write = INSN_WRITE on the AO
  *                          subdevice; errno by name or number; count defaults to 1)
  *   FAKECOMEDI_AI          pinned inputs, ',' separated: 0=1.25,3=-0.5 (channel=volts)
+ *   FAKECOMEDI_AO_CODES    AO codes at power-up instead of mid-scale, ',' separated:
+ *                          0=52000,1=9000 (channel=code), outputs a dead process left driven
  *   FAKECOMEDI_TRACE       1: one line per emulated ioctl on stderr
  * A malformed variable aborts the process with a message: a test must not run on a board it
  * did not ask for.

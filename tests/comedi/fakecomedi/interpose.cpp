@@ -257,6 +257,24 @@ void apply_ai_env(Device& d, const char* value) noexcept {
   });
 }
 
+// FAKECOMEDI_AO_CODES=0=52000,1=9000: the codes the AO channels hold at power-up, as a previous
+// process that died without zeroing them would leave them.
+void apply_ao_codes_env(Device& d, const char* value) noexcept {
+  const SubdeviceSpec& ao = d.board->subdevices[d.board->ao];
+  for_each_token(value, ",", [&](char* item) {
+    char* eq = std::strchr(item, '=');
+    if (eq == nullptr) bad_env("FAKECOMEDI_AO_CODES", value, "expected channel=code");
+    *eq = '\0';
+    unsigned long ch = 0;
+    unsigned long code = 0;
+    if (!parse_ulong(item, ch) || !parse_ulong(eq + 1, code) || ch >= ao.n_chan ||
+        ch >= kMaxAoChannels || code > ao.maxdata) {
+      bad_env("FAKECOMEDI_AO_CODES", value, "expected channel=code with an AO channel and code");
+    }
+    d.values[d.board->ao][ch] = static_cast<std::uint32_t>(code);
+  });
+}
+
 // The board and options of the environment, or `board_override` / `wiring_override`.
 void configure(Device& d, const BoardProfile* board_override,
                const Wiring* wiring_override) noexcept {
@@ -291,6 +309,9 @@ void configure(Device& d, const BoardProfile* board_override,
     apply_inject_env(d, s);
   }
   if (const char* s = std::getenv("FAKECOMEDI_AI"); s != nullptr && *s != '\0') apply_ai_env(d, s);
+  if (const char* s = std::getenv("FAKECOMEDI_AO_CODES"); s != nullptr && *s != '\0') {
+    apply_ao_codes_env(d, s);
+  }
   const char* tr = std::getenv("FAKECOMEDI_TRACE");
   d.trace = tr != nullptr && std::strcmp(tr, "1") == 0;
 }
