@@ -411,10 +411,6 @@ LoopExit RtLoop::wait() noexcept {
   pthread_join(thread_, nullptr);
   joined_ = true;
   dma_latency_.release();
-  if (signals_installed_) {
-    uninstall_stop_signals();
-    signals_installed_ = false;
-  }
   try {
     if (telemetry_) telemetry_->close();
   } catch (const std::exception& e) {
@@ -432,6 +428,12 @@ LoopExit RtLoop::wait() noexcept {
     } catch (const std::exception& e) {
       spdlog::error("{}", e.what());
     }
+  }
+  // Only now: a second Ctrl-C or SIGTERM while the CSV's tail and the report were being written
+  // would otherwise take the default action and cut them short.
+  if (signals_installed_) {
+    uninstall_stop_signals();
+    signals_installed_ = false;
   }
   return exit_;
 }
