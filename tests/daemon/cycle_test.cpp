@@ -73,6 +73,49 @@ TEST(ControlCycleTest, ArmResetsBumplesslyAndCommitsWhatWasApplied) {
   EXPECT_EQ(scheme.resets(), 1u);  // arming once, not every sample
 }
 
+// The last sample of a run that no fault ended (loop.hpp): recorded, at 0 V, controller idle.
+TEST(ControlCycleTest, DisarmRequestMakesTheNextSampleARecordedSafeSampleAtZeroVolts) {
+  ScriptedDaq daq;
+  ProportionalScheme scheme;
+  ControlCycle cycle(daq, scheme, supervisor_params(), 5, SensorContext{});
+  cycle.request_arm();
+  for (std::uint64_t k = 0; k < 5; ++k) ASSERT_NE(cycle.step(at(k)).u_applied[0], 0.0) << k;
+  const std::uint64_t updates = scheme.updates();
+  const std::uint64_t reads = daq.reads();
+  cycle.request_disarm();
+  const CycleRecord& r = cycle.step(at(5));
+  EXPECT_EQ(daq.reads(), reads + 1);  // the stop sample still reads and checks its inputs
+  EXPECT_EQ(r.sample, 5u);
+  EXPECT_EQ(r.state, SupervisorState::kSafe);
+  EXPECT_EQ(r.fault, Fault::kNone);
+  EXPECT_FALSE(r.controlled);
+  EXPECT_EQ(r.u_applied[0], 0.0);
+  EXPECT_EQ(r.u_applied[1], 0.0);
+  EXPECT_EQ(r.write_status, hal::IoStatus::kOk);
+  EXPECT_EQ(scheme.updates(), updates);
+  EXPECT_TRUE(zero_from_read(daq, reads + 1));
+  EXPECT_EQ(cycle.history().snapshot().back().sample, 5u);
+  // Stopping is for good: an arm request after it is ignored.
+  cycle.request_arm();
+  EXPECT_EQ(cycle.step(at(6)).state, SupervisorState::kSafe);
+  EXPECT_EQ(scheme.resets(), 1u);
+}
+
+TEST(ControlCycleTest, FaultFoundInTheStopSampleStillLatches) {
+  ScriptedDaq daq(DaqScript{.fail_read_at = 4});
+  ProportionalScheme scheme;
+  ControlCycle cycle(daq, scheme, supervisor_params(), 5, SensorContext{});
+  cycle.request_arm();
+  for (std::uint64_t k = 0; k < 3; ++k) (void)cycle.step(at(k));
+  cycle.request_disarm();
+  const CycleRecord& r = cycle.step(at(3));
+  EXPECT_EQ(r.state, SupervisorState::kFault);
+  EXPECT_EQ(r.fault, Fault::kDaqReadError);
+  EXPECT_EQ(r.u_applied[0], 0.0);
+  EXPECT_EQ(cycle.fault_sample(), 3u);
+  EXPECT_EQ(cycle.state_before_fault(), SupervisorState::kArmed);
+}
+
 TEST(ControlCycleTest, ArmRequestIsRefusedWhenThatSampleFails) {
   ScriptedDaq daq(DaqScript{.fail_read_at = 2});
   ProportionalScheme scheme;
@@ -115,6 +158,8 @@ TEST(ControlCycleTest, DaqFailingOnCycleThreeLeavesZeroVoltsAndThreeCycleRecord)
   EXPECT_NE(text.find("description: daq_read_error: DAQ returned read_error"), std::string::npos);
   EXPECT_NE(text.find("sample: 2\n"), std::string::npos);
   EXPECT_NE(text.find("cycles: 3 (oldest first)\n"), std::string::npos);
+  EXPECT_TRUE(outputs_zeroed(report));
+  EXPECT_NE(text.find("outputs: 0 V written to every output in sample 2\n"), std::string::npos);
   std::istringstream lines(text);
   std::string line;
   int rows = 0;
@@ -136,6 +181,37 @@ TEST(ControlCycleTest, DaqFailingOnCycleThreeLeavesZeroVoltsAndThreeCycleRecord)
   std::stringstream content;
   content << f.rdbuf();
   EXPECT_EQ(content.str().substr(content.str().find("fault:")), text.substr(text.find("fault:")));
+}
+
+// A card that takes no write at all, 0 V included: the record and the report must not claim
+// 0 V on outputs that still hold the last move.
+TEST(ControlCycleTest, FailedZeroingRecordsTheHeldOutputsNotZeroVolts) {
+  ScriptedDaq daq(DaqScript{.dead_outputs_from = 6});
+  ProportionalScheme scheme;
+  ControlCycle cycle(daq, scheme, supervisor_params(), 5, SensorContext{});
+  cycle.request_arm();
+  std::uint64_t k = 0;
+  mpc::Vec2 held{};
+  while (!cycle.faulted() && k < 10) {
+    const CycleRecord& r = cycle.step(at(k++));
+    if (!cycle.faulted()) held = r.u_applied;
+  }
+  ASSERT_TRUE(cycle.faulted());
+  EXPECT_EQ(cycle.supervisor().fault(), Fault::kDaqWriteError);
+  const CycleRecord& last = cycle.last();
+  EXPECT_EQ(last.write_status, hal::IoStatus::kWriteError);
+  ASSERT_NE(held[0], 0.0);
+  EXPECT_EQ(last.u_applied[0], held[0]);
+  EXPECT_EQ(last.u_applied[1], held[1]);
+
+  const FaultReport report = make_fault_report(cycle);
+  EXPECT_FALSE(outputs_zeroed(report));
+  const std::string text = format_fault_report(report, false);
+  EXPECT_NE(text.find("outputs: writing 0 V failed in sample 5 (write_error); the outputs may "
+                      "still be driven"),
+            std::string::npos)
+      << text;
+  EXPECT_EQ(text.find("0 V written to every output"), std::string::npos) << text;
 }
 
 TEST(ControlCycleTest, HistoryKeepsTheLastNCyclesOldestFirst) {
