@@ -17,7 +17,8 @@ DmcController::DmcController(const DmcModel& model, Correction correction)
       correction_(correction),
       d_(Eigen::VectorXd::Zero(model.n_cv())),
       ramp_(Eigen::VectorXd::Zero(model.n_cv())),
-      e_(Eigen::VectorXd::Zero(model.rows())) {
+      e_(Eigen::VectorXd::Zero(model.rows())),
+      f_(Eigen::VectorXd::Zero(model.rows())) {
   if (correction == Correction::kObserver) {
     throw std::invalid_argument("the observer correction is built by the scheme, not here");
   }
@@ -33,6 +34,7 @@ void DmcController::reset(const Eigen::Ref<const Eigen::VectorXd>& y) noexcept {
   d_.setZero();
   ramp_.setZero();
   e_.setZero();
+  f_.setZero();
 }
 
 double DmcController::predicted(int i, Eigen::Index k) const noexcept { return profiles_.at(i, k); }
@@ -50,15 +52,21 @@ void DmcController::correct(const Eigen::Ref<const Eigen::VectorXd>& y) noexcept
 void DmcController::compute(const Eigen::Ref<const Eigen::VectorXd>& y,
                             const Eigen::Ref<const Eigen::VectorXd>& y_sp,
                             Eigen::Ref<Eigen::VectorXd> du) noexcept {
+  compute_error(y, y_sp);
+  du.noalias() = model_->first_move_gain() * e_;
+}
+
+void DmcController::compute_error(const Eigen::Ref<const Eigen::VectorXd>& y,
+                                  const Eigen::Ref<const Eigen::VectorXd>& y_sp) noexcept {
   for (int i = 0; i < model_->n_cv(); ++i) {
     const CvSpec& cv = model_->cv(i);
     const Eigen::Index off = model_->row_offset(i);
     for (int k = 1; k <= cv.prediction_horizon; ++k) {
       const double f = predicted(i, k) + static_cast<double>(k) * ramp_(i);
+      f_(off + k - 1) = f;
       e_(off + k - 1) = pdt_value(cv.pdt_shape, cv.pdt_alpha, k, y(i), y_sp(i)) - f;
     }
   }
-  du.noalias() = model_->first_move_gain() * e_;
 }
 
 void DmcController::commit(const Eigen::Ref<const Eigen::VectorXd>& du) noexcept {

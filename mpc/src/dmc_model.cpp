@@ -129,6 +129,7 @@ DmcModel::DmcModel(std::vector<CvSpec> cvs, std::vector<MvSpec> mvs)
         std::to_string(lmin) + "): raise the move suppression or check the step models");
   }
   condition_ = lmax / lmin;
+  lambda_min_ = lmin;
   K_ = ldlt_.solve(AtQ);
   K1_.resize(n_mv(), rows);
   for (int j = 0; j < n_mv(); ++j) K1_.row(j) = K_.row(col_offset_[static_cast<std::size_t>(j)]);

@@ -38,10 +38,18 @@ class DmcController {
   void correct(const Eigen::Ref<const Eigen::VectorXd>& y) noexcept;
 
   /// Unconstrained first moves du (n_mv) toward the setpoints y_sp (n_cv) from the corrected
-  /// profile, measured y (n_cv) for the PDT. @note Real-time safe.
+  /// profile, measured y (n_cv) for the PDT: `compute_error(y, y_sp)`, then du = K1 e.
+  /// @note Real-time safe.
   void compute(const Eigen::Ref<const Eigen::VectorXd>& y,
                const Eigen::Ref<const Eigen::VectorXd>& y_sp,
                Eigen::Ref<Eigen::VectorXd> du) noexcept;
+
+  /// Free response f (rows(): CV by CV, k = 1..P) from the corrected profile and the error
+  /// e = s - f against the PDT s (Eq. 32) from y (n_cv) toward y_sp (n_cv); read them with
+  /// `free_response()` and `error()`. The constrained solve starts here instead of `compute`.
+  /// @note Real-time safe.
+  void compute_error(const Eigen::Ref<const Eigen::VectorXd>& y,
+                     const Eigen::Ref<const Eigen::VectorXd>& y_sp) noexcept;
 
   /// Commits the applied moves du (n_mv) and advances the profiles one sample.
   /// @note Real-time safe.
@@ -55,6 +63,10 @@ class DmcController {
   /// Error vector s - f of the last `compute` (rows()), for the constrained solve.
   [[nodiscard]] const Eigen::VectorXd& error() const noexcept { return e_; }
 
+  /// Free response f of the last `compute` (rows()): the outputs predicted k = 1..P samples
+  /// ahead with no further move, in the CVs' units; the soft output limits act on f + A du.
+  [[nodiscard]] const Eigen::VectorXd& free_response() const noexcept { return f_; }
+
   /// Last correction d per CV (n_cv).
   [[nodiscard]] const Eigen::VectorXd& last_correction() const noexcept { return d_; }
 
@@ -66,6 +78,7 @@ class DmcController {
   Eigen::VectorXd ramp_;  // n_cv: filtered d per sample of integrating CVs (kSlope), else 0
   std::vector<bool> integrating_;  // n_cv: any of the CV's models integrates
   Eigen::VectorXd e_;              // rows(): s - f
+  Eigen::VectorXd f_;              // rows(): free response f
 };
 
 }  // namespace flexctl::mpc

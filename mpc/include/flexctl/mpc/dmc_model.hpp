@@ -83,6 +83,8 @@ class DmcModel {
   }
   /// 2-norm condition number of H, from its eigenvalues.
   [[nodiscard]] double hessian_condition() const noexcept { return condition_; }
+  /// Smallest eigenvalue of H (> 0), the curvature of its flattest direction.
+  [[nodiscard]] double hessian_min_eigenvalue() const noexcept { return lambda_min_; }
   /// Full gain K = H^-1 A^T Q, cols() x rows().
   [[nodiscard]] const Eigen::MatrixXd& gain() const noexcept { return K_; }
   /// Rows of K giving each MV's first move, n_mv() x rows().
@@ -107,6 +109,7 @@ class DmcModel {
   Eigen::VectorXd q_, r_;
   Eigen::LDLT<Eigen::MatrixXd> ldlt_;
   double condition_ = 0.0;
+  double lambda_min_ = 0.0;
 };
 
 }  // namespace flexctl::mpc
