@@ -6,6 +6,7 @@ add_library(flexctl_mpc
   src/dmc.cpp
   src/scheme.cpp
   src/qp.cpp
+  src/constrained.cpp
   src/realization.cpp src/observer.cpp src/analysis.cpp
 )
 add_library(flexctl::mpc ALIAS flexctl_mpc)
