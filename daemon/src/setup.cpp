@@ -7,6 +7,7 @@
 #include "flexctl/hal/comedi_daq.hpp"
 #endif
 
+#include <algorithm>
 #include <cmath>
 #include <numbers>
 #include <stdexcept>
@@ -38,12 +39,36 @@ mpc::PlantStepModels exact_step_models(const hal::BeamModel& model, double ts_s,
   return m;
 }
 
+namespace {
+
+/// Reach of one actuator: the amplifier clamps to +-limit first, then the DAQ channel clamps the
+/// command (actuator / gain) to its range.
+mpc::ActuatorRange reach(const hal::AmplifierParams& amp, const hal::AnalogChannel& out,
+                         bool ideal) noexcept {
+  mpc::ActuatorRange r{.min_v = -amp.limit_v, .max_v = amp.limit_v};
+  if (!ideal) {
+    r.min_v = std::max(r.min_v, amp.gain_v_per_v * out.min_v);
+    r.max_v = std::min(r.max_v, amp.gain_v_per_v * out.max_v);
+  }
+  return r;
+}
+
+}  // namespace
+
+mpc::RigLimits rig_limits(const config::Config& cfg) noexcept {
+  mpc::RigLimits r;
+  r.actuators[0] = reach(cfg.amplifiers.motor, cfg.daq.motor_out, cfg.daq.ideal);
+  r.actuators[1] = reach(cfg.amplifiers.pzt, cfg.daq.pzt_out, cfg.daq.ideal);
+  r.theta_gain_v_per_rad = cfg.plant.potentiometer.gain_v_per_rad;
+  return r;
+}
+
 std::unique_ptr<mpc::Scheme> build_scheme(const config::Config& cfg, mpc::SchemeKind kind,
                                           const mpc::PlantStepModels& models) {
   mpc::ControllerParams params = cfg.controller;
   params.scheme = kind;
   std::unique_ptr<mpc::Scheme> scheme =
-      mpc::make_scheme(params, models, period_s(cfg), theta_setpoint_v(cfg));
+      mpc::make_scheme(params, models, period_s(cfg), theta_setpoint_v(cfg), rig_limits(cfg));
   // Above ~1e10 the gain loses digits to the LDLT solve; say so before the loop runs on it.
   constexpr double kIllConditioned = 1e10;
   const double cond = scheme->hessian_condition();

@@ -2,11 +2,13 @@
 
 #include <algorithm>
 #include <cmath>
+#include <numbers>
 #include <stdexcept>
 #include <string>
 #include <utility>
 #include <vector>
 
+#include "flexctl/mpc/constrained.hpp"
 #include "flexctl/mpc/dmc.hpp"
 
 namespace flexctl::mpc {
@@ -61,9 +63,11 @@ constexpr int kPzt = 1;
 struct Loop {
   std::unique_ptr<DmcModel> model;
   std::unique_ptr<DmcController> controller;
-  std::vector<int> cvs;  // plant CV index of each controller CV
-  std::vector<int> mvs;  // plant MV index of each controller MV
+  std::unique_ptr<ConstrainedDmc> constrained;  // null: the paper's unconstrained law
+  std::vector<int> cvs;                         // plant CV index of each controller CV
+  std::vector<int> mvs;                         // plant MV index of each controller MV
   Eigen::VectorXd y, y_sp, du;
+  Eigen::VectorXd u_prev;  // n_mv: held outputs of the controller's MVs [V]
 };
 
 /// The paper's schemes as one or two decentralised DMC controllers; each models only its own
@@ -85,29 +89,47 @@ class ComposedScheme final : public Scheme {
         l.y(static_cast<Eigen::Index>(i)) = y[static_cast<std::size_t>(l.cvs[i])];
       }
       l.controller->reset(l.y);
+      if (l.constrained) l.constrained->reset();
     }
+    qp_iterations_ = 0;
   }
 
   DmcStatus update(const Vec2& y, Vec2& u) noexcept override {
     if (!std::isfinite(y[0]) || !std::isfinite(y[1])) {
       u = u_prev_;
       nonfinite_ = true;
+      qp_iterations_ = 0;
       return DmcStatus::kNonFiniteInput;
     }
     nonfinite_ = false;
     u = {0.0, 0.0};
+    qp_iterations_ = 0;
+    DmcStatus status = DmcStatus::kUnconstrained;
     for (Loop& l : loops_) {
       for (std::size_t i = 0; i < l.cvs.size(); ++i) {
         l.y(static_cast<Eigen::Index>(i)) = y[static_cast<std::size_t>(l.cvs[i])];
       }
       l.controller->correct(l.y);
-      l.controller->compute(l.y, l.y_sp, l.du);
+      if (l.constrained) {
+        l.controller->compute_error(l.y, l.y_sp);
+        for (std::size_t j = 0; j < l.mvs.size(); ++j) {
+          l.u_prev(static_cast<Eigen::Index>(j)) = u_prev_[static_cast<std::size_t>(l.mvs[j])];
+        }
+        // Each controller solves its own QP; the scheme reports the worst outcome (the
+        // enumerators are ordered unconstrained < constrained < iteration limit).
+        status =
+            std::max(status, l.constrained->solve(l.controller->error(),
+                                                  l.controller->free_response(), l.u_prev, l.du));
+        qp_iterations_ = std::max(qp_iterations_, l.constrained->iterations());
+      } else {
+        l.controller->compute(l.y, l.y_sp, l.du);
+      }
       for (std::size_t j = 0; j < l.mvs.size(); ++j) {
         const auto mv = static_cast<std::size_t>(l.mvs[j]);
         u[mv] = u_prev_[mv] + l.du(static_cast<Eigen::Index>(j));
       }
     }
-    return DmcStatus::kUnconstrained;
+    return status;
   }
 
   void commit(const Vec2& u_applied) noexcept override {
@@ -141,6 +163,8 @@ class ComposedScheme final : public Scheme {
     return worst;
   }
 
+  [[nodiscard]] int last_qp_iterations() const noexcept override { return qp_iterations_; }
+
  private:
   SchemeKind kind_;
   std::vector<Loop> loops_;
@@ -148,6 +172,7 @@ class ComposedScheme final : public Scheme {
   Vec2 u_prev_{0.0, 0.0};
   std::array<bool, 2> driven_{false, false};
   bool nonfinite_ = false;
+  int qp_iterations_ = 0;
 };
 
 double sum_squares(const StepModel& m, int P) {
@@ -156,10 +181,45 @@ double sum_squares(const StepModel& m, int P) {
   return s;
 }
 
+constexpr double kDegToRad = std::numbers::pi / 180.0;
+
+/// The limits of one controller seeing plant CVs `cvs` and MVs `mvs` (controller.constraints.*
+/// and the actuators' reach).
+DmcLimits controller_limits(const ConstraintParams& c, const RigLimits& rig,
+                            const std::vector<int>& cvs, const std::vector<int>& mvs) {
+  DmcLimits limits;
+  for (const int mv : mvs) {
+    const ActuatorRange& range = rig.actuators[static_cast<std::size_t>(mv)];
+    limits.mvs.push_back(MvLimits{.min_v = range.min_v,
+                                  .max_v = range.max_v,
+                                  .rate_v = mv == kMotor ? c.motor_rate_v : c.pzt_rate_v});
+  }
+  for (const int cv : cvs) {
+    if (cv == kTheta) {
+      // A potentiometer wired the other way round (k_theta < 0) swaps the sides in V_theta.
+      const double a = rig.theta_gain_v_per_rad * c.theta_min_deg * kDegToRad;
+      const double b = rig.theta_gain_v_per_rad * c.theta_max_deg * kDegToRad;
+      limits.cvs.push_back(CvLimits{.min = std::min(a, b), .max = std::max(a, b)});
+    } else {
+      limits.cvs.push_back(CvLimits{.min = -c.vibration_limit_v, .max = c.vibration_limit_v});
+    }
+  }
+  limits.soft_penalty = c.soft_penalty;
+  limits.max_iterations = c.max_iterations;
+  return limits;
+}
+
 }  // namespace
 
 std::unique_ptr<Scheme> make_scheme(const ControllerParams& params, const PlantStepModels& models,
-                                    double ts_s, double theta_sp_v) {
+                                    double ts_s, double theta_sp_v, const RigLimits& rig) {
+  if (params.constraints.enabled &&
+      (!(rig.theta_gain_v_per_rad != 0.0) || !std::isfinite(rig.theta_gain_v_per_rad))) {
+    throw std::invalid_argument(
+        "controller.constraints.enabled needs the potentiometer gain to express "
+        "theta_min_deg / theta_max_deg in V_theta, got k_theta = " +
+        std::to_string(rig.theta_gain_v_per_rad) + " V/rad");
+  }
   const int p_theta = params.prediction_horizon.theta;
   const int p_vib = params.prediction_horizon.vibration;
   const auto& pair = models.pair;
@@ -200,11 +260,16 @@ std::unique_ptr<Scheme> make_scheme(const ControllerParams& params, const PlantS
     for (const int mv : mvs) mv_specs.push_back(mv_spec(mv));
     l.model = std::make_unique<DmcModel>(std::move(cv_specs), std::move(mv_specs));
     l.controller = std::make_unique<DmcController>(*l.model, params.correction);
+    if (params.constraints.enabled) {
+      l.constrained = std::make_unique<ConstrainedDmc>(
+          *l.model, controller_limits(params.constraints, rig, cvs, mvs));
+    }
     l.cvs = std::move(cvs);
     l.mvs = std::move(mvs);
     l.y = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(l.cvs.size()));
     l.y_sp = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(l.cvs.size()));
     l.du = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(l.mvs.size()));
+    l.u_prev = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(l.mvs.size()));
     return l;
   };
 

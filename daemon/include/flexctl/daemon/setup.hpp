@@ -28,7 +28,13 @@ namespace flexctl::daemon {
 [[nodiscard]] mpc::PlantStepModels exact_step_models(const hal::BeamModel& model, double ts_s,
                                                      int length);
 
-/// The configured scheme (kind overrides controller.scheme) on the given step models.
+/// What the constrained solve needs of the rig: each actuator's reach (`amplifiers.*.limit_v`
+/// intersected with the DAQ output range times `amplifiers.*.gain_v_per_v`, the range only
+/// when the DAQ is not ideal) and the potentiometer gain.
+[[nodiscard]] mpc::RigLimits rig_limits(const config::Config& cfg) noexcept;
+
+/// The configured scheme (kind overrides controller.scheme) on the given step models, with the
+/// rig's limits when controller.constraints.enabled.
 /// @throws std::invalid_argument naming the setting at fault.
 [[nodiscard]] std::unique_ptr<mpc::Scheme> build_scheme(const config::Config& cfg,
                                                         mpc::SchemeKind kind,

@@ -6,6 +6,7 @@
 
 #include <array>
 #include <cstdint>
+#include <limits>
 #include <memory>
 #include <string_view>
 
@@ -18,7 +19,8 @@ namespace flexctl::mpc {
 enum class DmcStatus : std::uint8_t {
   kUnconstrained,   ///< the unconstrained move satisfied every limit (or no limits are set)
   kConstrained,     ///< the constrained optimum was found by the active-set solve
-  kIterationLimit,  ///< the QP hit its iteration cap; the documented fallback move was used
+  kIterationLimit,  ///< the QP gave no solution within its iteration cap; the documented
+                    ///< fallback move was used (see ConstrainedDmc)
   kNonFiniteInput,  ///< a measurement was not finite; the moves are zero
 };
 inline constexpr int kDmcStatusCount = 4;
@@ -59,12 +61,35 @@ class Scheme {
 
   /// Worst 2-norm condition number of the schemes' Hessians A^T Q A + R (setup diagnostics).
   [[nodiscard]] virtual double hessian_condition() const noexcept = 0;
+
+  /// Most active-set iterations one of the scheme's QPs took in the last `update` (each
+  /// controller solves its own; the cap `controller.constraints.max_iterations` bounds each),
+  /// 0 when no QP ran. @note Real-time safe.
+  [[nodiscard]] virtual int last_qp_iterations() const noexcept { return 0; }
 };
 
-/// Builds a scheme from step-response models and tuning. @throws std::invalid_argument naming
-/// the setting at fault. Not real-time safe.
+/// What one actuator can reach, at the actuator [V]: its amplifier limit and the DAQ output
+/// range times the amplifier gain. The hard amplitude limits of the constrained solve.
+struct ActuatorRange {
+  double min_v = -std::numeric_limits<double>::infinity();  ///< lowest output [V]
+  double max_v = std::numeric_limits<double>::infinity();   ///< highest output [V]
+};
+
+/// What a scheme needs to know about the rig besides the step models, for the constraints.
+struct RigLimits {
+  std::array<ActuatorRange, 2> actuators{};  ///< index 0 = v_m, 1 = v_p
+  /// k_theta [V / rad], to express controller.constraints.theta_{min,max}_deg in V_theta;
+  /// 0 = unknown (refused when constraints are enabled).
+  double theta_gain_v_per_rad = 0.0;
+};
+
+/// Builds a scheme from step-response models and tuning. With params.constraints.enabled every
+/// controller solves its own constrained problem (ConstrainedDmc): amplitude limits from `rig`,
+/// rate and soft limits from params.constraints on its own MVs and CVs; `update` returns the
+/// worst of its controllers' statuses. `rig` is unused when constraints are off.
+/// @throws std::invalid_argument naming the setting at fault. Not real-time safe.
 [[nodiscard]] std::unique_ptr<Scheme> make_scheme(const ControllerParams& params,
                                                   const PlantStepModels& models, double ts_s,
-                                                  double theta_sp_v);
+                                                  double theta_sp_v, const RigLimits& rig = {});
 
 }  // namespace flexctl::mpc
