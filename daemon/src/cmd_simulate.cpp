@@ -81,6 +81,7 @@ void write_json(const std::vector<SimulationResult>& results) {
           .value(static_cast<unsigned long long>(r.dmc_status_counts[static_cast<std::size_t>(s)]));
     }
     j.end_object();
+    j.key("qp_max_iterations").value(static_cast<long long>(r.max_qp_iterations));
     j.key("faulted").value(r.faulted);
     if (const PaperRow* p = paper_row(r.scheme)) {
       j.key("paper").begin_object().key("tip_max_mm").value(p->tip_mm);
@@ -96,17 +97,25 @@ void write_table(const config::Config& cfg, const std::vector<SimulationResult>&
                  double duration_s) {
   std::printf("flexctl simulate: preset %s, Ts %.3g ms, setpoint %.3g deg, %.3g s per scheme\n\n",
               cfg.preset.c_str(), cfg.loop.period_ms, cfg.motion.setpoint_deg, duration_s);
-  std::printf("%-6s %12s %12s %10s %10s %10s %10s %10s | %11s %10s\n", "scheme", "tip14-15 mm",
-              "tip>t98 mm", "damping %", "theta deg", "t98 s", "|v_m| V", "|v_p| V", "paper tip mm",
-              "paper %");
+  std::printf("%-6s %12s %12s %10s %10s %10s %10s %10s %16s | %11s %10s\n", "scheme", "tip14-15 mm",
+              "tip>t98 mm", "damping %", "theta deg", "t98 s", "|v_m| V", "|v_p| V",
+              "QP c/lim/max it", "paper tip mm", "paper %");
   for (const SimulationResult& r : results) {
     const RunMetrics& m = r.metrics;
     const PaperRow* p = paper_row(r.scheme);
-    std::printf("%-6s %12.4f %12s %10s %10.3f %10s %10.3g %10.3g | %11s %10s%s\n",
+    char qp[48];
+    std::snprintf(
+        qp, sizeof qp, "%llu/%llu/%d",
+        static_cast<unsigned long long>(
+            r.dmc_status_counts[static_cast<std::size_t>(mpc::DmcStatus::kConstrained)]),
+        static_cast<unsigned long long>(
+            r.dmc_status_counts[static_cast<std::size_t>(mpc::DmcStatus::kIterationLimit)]),
+        r.max_qp_iterations);
+    std::printf("%-6s %12.4f %12s %10s %10.3f %10s %10.3g %10.3g %16s | %11s %10s%s\n",
                 std::string(mpc::to_string(r.scheme)).c_str(), m.tip_max_14_15_mm,
                 fmt_opt(m.tip_max_after_rotation_mm, "%.4f").c_str(),
                 fmt_opt(m.damping_ratio_pct, "%.3f").c_str(), m.theta_final_deg,
-                fmt_opt(m.rotation_time_s, "%.3f").c_str(), m.motor_v_peak, m.pzt_v_peak,
+                fmt_opt(m.rotation_time_s, "%.3f").c_str(), m.motor_v_peak, m.pzt_v_peak, qp,
                 p ? fmt_opt(p->tip_mm, "%.2f").c_str() : "-",
                 p ? fmt_opt(p->damping_pct, "%.2f").c_str() : "-",
                 r.faulted ? ("  FAULT: " + r.fault).c_str() : "");

@@ -87,6 +87,7 @@ const CycleRecord& ControlCycle::step(const CycleInput& in) noexcept {
   if (supervisor_.state() == SupervisorState::kArmed) {
     r.controlled = true;
     r.dmc_status = scheme_.update(r.y, r.u_cmd);
+    r.qp_iterations = scheme_.last_qp_iterations();
     (void)supervisor_.check_control(r.dmc_status, r.u_cmd);
   }
 

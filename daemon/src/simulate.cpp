@@ -1,5 +1,6 @@
 #include "flexctl/daemon/simulate.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -75,7 +76,10 @@ SimulationResult simulate(const config::Config& cfg, const hal::BeamModel& plant
     }
     held = rec.u_applied;
     r.samples.push_back(rec);
-    if (rec.controlled) ++r.dmc_status_counts[static_cast<std::size_t>(rec.dmc_status)];
+    if (rec.controlled) {
+      ++r.dmc_status_counts[static_cast<std::size_t>(rec.dmc_status)];
+      r.max_qp_iterations = std::max(r.max_qp_iterations, rec.qp_iterations);
+    }
     if (cycle.faulted()) {
       r.faulted = true;
       r.fault = std::string(to_string(rec.fault)) + " at t = " + std::to_string(rec.t_s) + " s";
