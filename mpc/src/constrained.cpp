@@ -153,6 +153,11 @@ ConstrainedDmc::ConstrainedDmc(const DmcModel& model, DmcLimits limits)
   }
   Eigen::Index slack = nc;
   for (int i = 0; i < model.n_cv(); ++i) {
+    row_norm_max_.push_back(model.A()
+                                .middleRows(model.row_offset(i), model.cv(i).prediction_horizon)
+                                .rowwise()
+                                .lpNorm<1>()
+                                .maxCoeff());
     const CvLimits& c = limits_.cvs[at(i)];
     for (const double sign : {1.0, -1.0}) {
       if (!std::isfinite(sign > 0.0 ? c.max : c.min)) continue;
@@ -202,6 +207,19 @@ bool ConstrainedDmc::meets_hard_limits(
 bool ConstrainedDmc::meets_soft_limits(const Eigen::VectorXd& plan,
                                        const Eigen::Ref<const Eigen::VectorXd>& f) noexcept {
   if (sides_.empty()) return true;
+  // |(A du)_k| <= max_k ||A_k||_1 ||du||_inf: when the free response clears every soft limit
+  // by that much, the outputs do too, without the rows() x cols() product (the usual case on
+  // the rig, whose soft limits sit far from the operating range).
+  const double du_max = plan.cwiseAbs().maxCoeff();
+  bool clear = true;
+  for (const SoftSide& s : sides_) {
+    const CvLimits& c = limits_.cvs[at(s.cv)];
+    const auto fi = f.segment(model_->row_offset(s.cv), model_->cv(s.cv).prediction_horizon);
+    const double reach = row_norm_max_[at(s.cv)] * du_max;
+    clear =
+        clear && (s.sign > 0.0 ? fi.maxCoeff() + reach <= c.max : fi.minCoeff() - reach >= c.min);
+  }
+  if (clear) return true;
   y_.noalias() = model_->A() * plan;
   y_ += f;
   for (const SoftSide& s : sides_) {

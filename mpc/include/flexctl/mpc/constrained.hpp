@@ -140,6 +140,7 @@ class ConstrainedDmc {
   DmcLimits limits_;
   std::vector<SoftSide> sides_;
   std::vector<Eigen::Index> amplitude_row_;  // n_mv: first amplitude row of MV j (moves 2..nu)
+  std::vector<double> row_norm_max_;         // n_cv: max over CV i's rows of A of ||A_k||_1
   double eps_ = 0.0;
   QpSolver hard_qp_;               // moves only, amplitude rows only (tier 2)
   QpSolver qp_;                    // moves and slacks, amplitude and soft rows (tier 3)
