@@ -3,7 +3,10 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <array>
 #include <cmath>
+#include <numbers>
 
 #include "flexctl/config/config.hpp"
 #include "flexctl/daemon/setup.hpp"
@@ -13,6 +16,8 @@
 
 namespace flexctl {
 namespace {
+
+constexpr double kDegToRad = std::numbers::pi / 180.0;
 
 config::Config preset(const std::string& name) {
   config::LoadRequest req;
@@ -89,7 +94,52 @@ TEST_F(PaperSimulation, MovesActWithoutDelayAndAreHeldForOnePeriod) {
   }
 }
 
-// Allocation contract of every scheme (issue 4): 10,000 updates + commits on both presets.
+// Issue 5: on the lab rig (constraints on) the outputs the controllers ask for, not only those
+// the amplifiers apply, stay within the amplifier limits in every scheme, and the constrained
+// path really runs. The negative control shows the check can fail: with the constraints off the
+// PZT controller asks for more than its amplifier gives.
+TEST(LabRigConstraints, CommandedOutputsStayWithinTheAmplifierLimitsInEveryScheme) {
+  const config::Config cfg = preset("lab-rig");
+  ASSERT_TRUE(cfg.controller.constraints.enabled);
+  const hal::BeamModel plant(cfg.plant);
+  const mpc::PlantStepModels models =
+      daemon::exact_step_models(plant, daemon::period_s(cfg), daemon::model_length_samples(cfg));
+  const double vm_max = cfg.amplifiers.motor.limit_v;
+  const double vp_max = cfg.amplifiers.pzt.limit_v;
+  std::uint64_t constrained_total = 0;
+  for (const mpc::SchemeKind k : {mpc::SchemeKind::kNC, mpc::SchemeKind::kMC, mpc::SchemeKind::kPC,
+                                  mpc::SchemeKind::kMP, mpc::SchemeKind::kMIMO}) {
+    const daemon::SimulationResult r = daemon::simulate(cfg, plant, models, k, 15.0);
+    ASSERT_FALSE(r.faulted) << mpc::to_string(k) << ": " << r.fault;
+    for (const daemon::CycleRecord& s : r.samples) {
+      ASSERT_LE(std::abs(s.u_cmd[0]), vm_max) << mpc::to_string(k) << " t " << s.t_s;
+      ASSERT_LE(std::abs(s.u_cmd[1]), vp_max) << mpc::to_string(k) << " t " << s.t_s;
+    }
+    EXPECT_EQ(r.dmc_status_counts[static_cast<std::size_t>(mpc::DmcStatus::kIterationLimit)], 0u)
+        << mpc::to_string(k);
+    EXPECT_LE(r.max_qp_iterations, cfg.controller.constraints.max_iterations);
+    constrained_total +=
+        r.dmc_status_counts[static_cast<std::size_t>(mpc::DmcStatus::kConstrained)];
+    if (k == mpc::SchemeKind::kMP) {
+      EXPECT_GT(r.dmc_status_counts[static_cast<std::size_t>(mpc::DmcStatus::kConstrained)], 0u);
+    }
+  }
+  EXPECT_GT(constrained_total, 0u);
+
+  config::Config off = cfg;
+  off.controller.constraints.enabled = false;
+  const daemon::SimulationResult r =
+      daemon::simulate(off, plant, models, mpc::SchemeKind::kMP, 15.0);
+  double vp_cmd = 0.0;
+  for (const daemon::CycleRecord& s : r.samples) vp_cmd = std::max(vp_cmd, std::abs(s.u_cmd[1]));
+  EXPECT_GT(vp_cmd, vp_max);
+}
+
+// Allocation contract of every scheme (issues 4, 5): 10,000 updates + commits on both presets.
+// The joint angle is held 100 deg short of the setpoint (the motor asks for more than 24 V) and
+// the vibration signal is a +-0.5 V square wave of period 1 s (the PZT asks for more than 200 V),
+// so on lab-rig every scheme runs into its amplifier limits: the constrained path (QP, warm
+// starts) is counted to have run.
 TEST(SchemeAllocations, TenThousandUpdatesOfEverySchemeAllocateNothing) {
   ASSERT_TRUE(test::allocation_counter_works());
   for (const char* name : {"paper-simulation", "lab-rig"}) {
@@ -104,16 +154,26 @@ TEST(SchemeAllocations, TenThousandUpdatesOfEverySchemeAllocateNothing) {
       scheme->reset({0.0, 0.0}, {0.0, 0.0});
       mpc::Vec2 u{};
       std::uint64_t allocations = 0;
+      std::array<int, mpc::kDmcStatusCount> statuses{};
+      const double theta_short_v =
+          cfg.plant.potentiometer.gain_v_per_rad * (cfg.motion.setpoint_deg - 100.0) * kDegToRad;
       {
         test::AllocationCounter counter;
         for (int i = 0; i < 10000; ++i) {
-          const mpc::Vec2 y{1e-4 * (i % 97), 1e-5 * (i % 13)};
-          (void)scheme->update(y, u);
+          const mpc::Vec2 y{theta_short_v + 1e-4 * (i % 97),
+                            ((i / 50) % 2 == 0 ? 0.5 : -0.5) + 1e-5 * (i % 13)};
+          ++statuses[static_cast<std::size_t>(scheme->update(y, u))];
           scheme->commit(u);
         }
         allocations = counter.count();
       }
       EXPECT_EQ(allocations, 0u) << name << " " << mpc::to_string(k);
+      const int constrained = statuses[static_cast<std::size_t>(mpc::DmcStatus::kConstrained)];
+      if (cfg.controller.constraints.enabled) {
+        EXPECT_GT(constrained, 1000) << name << " " << mpc::to_string(k);
+      } else {
+        EXPECT_EQ(constrained, 0) << name << " " << mpc::to_string(k);
+      }
     }
   }
 }
