@@ -214,7 +214,7 @@ DmcLimits controller_limits(const ConstraintParams& c, const RigLimits& rig,
 std::unique_ptr<Scheme> make_scheme(const ControllerParams& params, const PlantStepModels& models,
                                     double ts_s, double theta_sp_v, const RigLimits& rig) {
   if (params.constraints.enabled &&
-      (!(rig.theta_gain_v_per_rad != 0.0) || !std::isfinite(rig.theta_gain_v_per_rad))) {
+      (rig.theta_gain_v_per_rad == 0.0 || !std::isfinite(rig.theta_gain_v_per_rad))) {
     throw std::invalid_argument(
         "controller.constraints.enabled needs the potentiometer gain to express "
         "theta_min_deg / theta_max_deg in V_theta, got k_theta = " +

@@ -444,5 +444,25 @@ TEST(ConstrainedDmc, SoftLimitsThatCannotHoldAsHardLimitsStillGiveASolution) {
   EXPECT_DOUBLE_EQ(du(0), -rate);
 }
 
+TEST(SchemeConstraints, AreRefusedWithoutThePotentiometerGain) {
+  std::mt19937 rng{42};
+  const auto m = random_models(rng, 2, 2, 200);
+  PlantStepModels models;
+  models.ts_s = 0.01;
+  for (std::size_t i = 0; i < 2; ++i) {
+    for (std::size_t j = 0; j < 2; ++j) models.pair[i][j] = m[i][j];
+  }
+  ControllerParams params;
+  params.constraints.enabled = true;
+  EXPECT_THROW((void)make_scheme(params, models, 0.01, 0.3), std::invalid_argument);
+  RigLimits rig;
+  rig.theta_gain_v_per_rad = 0.4;
+  rig.actuators[0] = {.min_v = -24.0, .max_v = 24.0};
+  rig.actuators[1] = {.min_v = -200.0, .max_v = 200.0};
+  EXPECT_NO_THROW((void)make_scheme(params, models, 0.01, 0.3, rig));
+  params.constraints.enabled = false;
+  EXPECT_NO_THROW((void)make_scheme(params, models, 0.01, 0.3));
+}
+
 }  // namespace
 }  // namespace flexctl::mpc

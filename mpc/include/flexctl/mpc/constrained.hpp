@@ -67,11 +67,15 @@ struct DmcLimits {
 ///    soft row). Its optimum, if it meets the soft limits, is the whole problem's (kConstrained).
 /// 3. Otherwise the QP above with the slacks and soft rows (kConstrained).
 /// Both QPs are warm-started from their own previous active set and capped at max_iterations
-/// each. Fallback (kIterationLimit): the QP's iterate is not
-/// feasible and must not be applied, so the first moves are the unconstrained ones clipped into
-/// the box that the rate and amplitude limits leave for them. That box is never empty while
-/// u_prev lies within [min_v, max_v] (0 is in it), so the fallback always meets the hard limits;
-/// it ignores the soft limits and the later moves.
+/// each. A cold start of tier 3 is the expensive case: it must first bring every slack up from
+/// its unconstrained -rho / (2 eps) and then walks the active set along the horizon's nearly
+/// parallel soft rows (tens of iterations when a soft limit starts to bind).
+///
+/// Fallback (kIterationLimit): a truncated QP iterate is not feasible and is never applied; the
+/// first moves are the unconstrained ones clipped into the box that the rate and amplitude
+/// limits leave for them. That box is never empty while u_prev lies within [min_v, max_v] (0 is
+/// in it), so the fallback always meets the hard limits; it ignores the soft limits and the
+/// later moves.
 ///
 /// Lifecycle: construct (allocates, throws), `reset()` on arming, `solve()` per sample.
 class ConstrainedDmc {
@@ -94,7 +98,7 @@ class ConstrainedDmc {
                                 const Eigen::Ref<const Eigen::VectorXd>& u_prev,
                                 Eigen::Ref<Eigen::VectorXd> du) noexcept;
 
-  /// Forgets the QP's active set (the next solve starts cold). @note Real-time safe.
+  /// Forgets both QPs' active sets (the next solves start cold). @note Real-time safe.
   void reset() noexcept {
     hard_qp_.reset();
     qp_.reset();
