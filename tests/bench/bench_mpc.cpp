@@ -25,6 +25,7 @@
 #include <string>
 #include <vector>
 
+#include "bench_clock.hpp"
 #include "flexctl/config/config.hpp"
 #include "flexctl/daemon/setup.hpp"
 #include "flexctl/daemon/simulate.hpp"
@@ -126,13 +127,8 @@ void scheme_sequence(benchmark::State& state, SchemeKind kind, std::string prese
   const Setup& s = setup_of(preset);
   const std::vector<Recorded> seq = record_sequence(s, kind);
   auto scheme = flexctl::daemon::build_scheme(s.cfg, kind, s.models);
-  using Clock = std::chrono::steady_clock;
-  double overhead_s = 1.0;
-  for (int i = 0; i < 1000; ++i) {
-    const auto a = Clock::now();
-    const auto b = Clock::now();
-    overhead_s = std::min(overhead_s, std::chrono::duration<double>(b - a).count());
-  }
+  using flexctl::bench::Clock;
+  const double overhead_s = flexctl::bench::clock_overhead_s();
   std::vector<double> best(seq.size(), 1.0);
   double worst_raw_s = 0.0;
   int max_iter = 0;

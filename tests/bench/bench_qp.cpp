@@ -37,6 +37,7 @@
 #include <utility>
 #include <vector>
 
+#include "bench_clock.hpp"
 #include "flexctl/config/config.hpp"
 #include "flexctl/daemon/setup.hpp"
 #include "flexctl/hal/beam_model.hpp"
@@ -231,13 +232,8 @@ void qp_replay(benchmark::State& state, int nu, Start start) {
   // copy) and the fastest time kept, so a preemption of this shared machine does not pass for
   // a slow solve; the clock-read overhead is measured the same way and subtracted.
   constexpr int kRepeats = 5;
-  using Clock = std::chrono::steady_clock;
-  double overhead_s = 1.0;
-  for (int i = 0; i < 1000; ++i) {
-    const auto a = Clock::now();
-    const auto b = Clock::now();
-    overhead_s = std::min(overhead_s, std::chrono::duration<double>(b - a).count());
-  }
+  using flexctl::bench::Clock;
+  const double overhead_s = flexctl::bench::clock_overhead_s();
   qp.reset();
   QpSolver trial = qp;
   double total_s = 0.0, worst_s = 0.0;
