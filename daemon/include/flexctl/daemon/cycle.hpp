@@ -40,7 +40,7 @@ struct CycleRecord {
   hal::IoStatus write_status = hal::IoStatus::kOk;  ///< of the write, or of make_safe on a fault
   bool controlled = false;  ///< the controller ran this sample (ARMED); else dmc is unset
   mpc::DmcStatus dmc_status = mpc::DmcStatus::kUnconstrained;
-  int qp_iterations = 0;  ///< most active-set iterations of one of the scheme's QPs (controlled)
+  int qp_iterations = 0;  ///< Scheme::last_qp_iterations() of the sample (when controlled)
   SupervisorState state = SupervisorState::kSafe;  ///< state at the end of the sample
   Fault fault = Fault::kNone;                      ///< the latched fault (kNone while none)
 };

@@ -26,7 +26,7 @@ struct SimulationResult {
   mpc::SchemeKind scheme = mpc::SchemeKind::kMP;
   RunMetrics metrics;
   std::array<std::uint64_t, mpc::kDmcStatusCount> dmc_status_counts{};  ///< by DmcStatus
-  int max_qp_iterations = 0;            ///< most active-set iterations of one QP solve in the run
+  int max_qp_iterations = 0;            ///< largest CycleRecord::qp_iterations of the run
   TruthTrace trace;                     ///< plant truth on the sub-step grid
   std::vector<CycleRecord> samples;     ///< one per controller sample, as the loop records them
   bool faulted = false;                 ///< the supervisor latched a fault; outputs were zeroed

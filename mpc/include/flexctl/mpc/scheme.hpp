@@ -62,9 +62,10 @@ class Scheme {
   /// Worst 2-norm condition number of the schemes' Hessians A^T Q A + R (setup diagnostics).
   [[nodiscard]] virtual double hessian_condition() const noexcept = 0;
 
-  /// Most active-set iterations one of the scheme's QPs took in the last `update` (each
-  /// controller solves its own; the cap `controller.constraints.max_iterations` bounds each),
-  /// 0 when no QP ran. @note Real-time safe.
+  /// Most active-set iterations one of the scheme's controllers spent in the last `update`
+  /// (each controller solves its own QPs; ConstrainedDmc::iterations counts both of its tiers,
+  /// each capped at `controller.constraints.max_iterations`), 0 when no QP ran.
+  /// @note Real-time safe.
   [[nodiscard]] virtual int last_qp_iterations() const noexcept { return 0; }
 };
 
