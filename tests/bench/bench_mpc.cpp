@@ -5,15 +5,17 @@
 //   lab-rig-constrained, the preset as shipped (constraints on). The synthetic measurement never
 //   follows the 45 deg setpoint, so the outputs drift into the amplifier limits; the counter
 //   `constrained` is the fraction of updates that took the constrained path.
-// - BM_SchemeSequence/<scheme>/<lab-rig | lab-rig-constrained> replays 10,000 samples (100 s)
-//   recorded in closed loop on the simulated rig (plant, 16-bit DAQ, noise) with that scheme and
-//   preset: setpoint 45 deg, then 20 deg at 25 s, 70 deg at 50 s and 45 deg at 75 s, with a
-//   0.5 V motor disturbance from 60 s. Each replay feeds the recorded measurements and commits
-//   the recorded applied outputs, so every replay takes the same path. Counters: median_us and
-//   worst_us of the per-sample update + commit time, each sample's time the fastest over the
-//   replays (robust to preemption on a shared machine; clock-read overhead subtracted),
-//   worst_raw_us the slowest single sample seen, max_qp_iter (most QP iterations of one sample),
-//   and the samples that ended constrained or at the iteration limit.
+// - BM_SchemeSequence/<scheme>/<lab-rig | lab-rig-constrained | lab-rig-soft> replays 10,000
+//   samples (100 s) recorded in closed loop on the simulated rig (plant, 16-bit DAQ, noise) with
+//   that scheme and preset (lab-rig-soft: a 0.05 V soft vibration limit that binds, to time the
+//   QP with slacks; the shipped 9 V limit never binds in this sequence): setpoint 45 deg, then 20
+//   deg at 25 s, 70 deg at 50 s and 45 deg at 75 s, with a 0.5 V motor disturbance from 60 s. Each
+//   replay feeds the recorded measurements and commits the recorded applied outputs, so every
+//   replay takes the same path. Counters: median_us and worst_us of the per-sample update + commit
+//   time, each sample's time the fastest over the replays (robust to preemption on a shared
+//   machine; clock-read overhead subtracted), worst_raw_us the slowest single sample seen,
+//   max_qp_iter (most QP iterations of one sample), and the samples that ended constrained or at
+//   the iteration limit.
 // - BM_Simulate/<scheme> a 20 s stepped run of paper-simulation.
 
 #include <benchmark/benchmark.h>
@@ -45,16 +47,18 @@ struct Setup {
   flexctl::mpc::PlantStepModels models;
 };
 
-/// "paper-simulation", "lab-rig" (constraints off) or "lab-rig-constrained" (as shipped).
+/// "paper-simulation", "lab-rig" (constraints off), "lab-rig-constrained" (as shipped) or
+/// "lab-rig-soft" (as shipped but a 0.05 V soft vibration limit, so that the QP with slacks runs).
 const Setup& setup_of(const std::string& name) {
   static std::map<std::string, Setup> cache;
   auto it = cache.find(name);
   if (it == cache.end()) {
     Setup s;
     flexctl::config::LoadRequest req;
-    req.preset = name == "lab-rig-constrained" ? "lab-rig" : name;
+    req.preset = name.starts_with("lab-rig") ? "lab-rig" : name;
     s.cfg = flexctl::config::load(req);
     if (name == "lab-rig") s.cfg.controller.constraints.enabled = false;
+    if (name == "lab-rig-soft") s.cfg.controller.constraints.vibration_limit_v = 0.05;
     s.plant = std::make_unique<flexctl::hal::BeamModel>(s.cfg.plant);
     s.models = flexctl::daemon::exact_step_models(*s.plant, flexctl::daemon::period_s(s.cfg),
                                                   flexctl::daemon::model_length_samples(s.cfg));
@@ -183,7 +187,7 @@ const bool kRegistered = [] {
       benchmark::RegisterBenchmark(name.c_str(), scheme_update, k, std::string(preset));
     }
   }
-  for (const char* preset : {"lab-rig", "lab-rig-constrained"}) {
+  for (const char* preset : {"lab-rig", "lab-rig-constrained", "lab-rig-soft"}) {
     for (const SchemeKind k : kSchemes) {
       // Five replays: each sample's fastest of five is what median_us and worst_us report.
       const std::string name =
