@@ -153,7 +153,9 @@ TEST_F(RtLoopTest, StopRequestEndsTheLoopThroughMakeSafe) {
   for (std::size_t i = 1; i < csv.rows.size(); ++i) {
     ASSERT_LT(std::stoull(csv.rows[i - 1][0]), std::stoull(csv.rows[i][0]));
   }
-  if (s.telemetry_dropped == 0) EXPECT_TRUE(ends_on_a_safe_row(csv));
+  if (s.telemetry_dropped == 0) {
+    EXPECT_TRUE(ends_on_a_safe_row(csv));
+  }
   const LiveStatus live = loop.live_status();
   EXPECT_FALSE(live.running);
   EXPECT_EQ(live.u_applied[0], 0.0);
