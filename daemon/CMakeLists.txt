@@ -12,6 +12,8 @@ add_library(flexctl_daemon
   src/metrics.cpp
   src/simulate.cpp
   src/plots.cpp
+  src/analyze.cpp
+  src/cmd_analyze.cpp
   src/cmd_simulate.cpp
   src/cmd_model.cpp
   src/cmd_run.cpp

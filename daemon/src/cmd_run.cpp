@@ -12,6 +12,7 @@
 #include <stdexcept>
 #include <thread>
 
+#include "flexctl/daemon/analyze.hpp"
 #include "flexctl/daemon/commands.hpp"
 #include "flexctl/daemon/fault_report.hpp"
 #include "flexctl/daemon/json.hpp"
@@ -77,6 +78,8 @@ int cmd_run(const config::Config& cfg, const RunCommandOptions& opt) {
   const hal::BeamModel plant(cfg.plant);
   const double ts = period_s(cfg);
   const mpc::PlantStepModels models = exact_step_models(plant, ts, model_length_samples(cfg));
+  // Before anything touches the DAQ: an unstable tuning is refused (exit 2) unless forced.
+  check_stability(cfg, plant, kind, models, opt.force);
   std::unique_ptr<mpc::Scheme> scheme = build_scheme(cfg, kind, models);
   std::unique_ptr<hal::Daq> daq = make_daq(cfg, plant, true);
 

@@ -98,6 +98,14 @@ int main(int argc, char** argv) {
   simulate->add_option("--out", sim.out_dir, "Write telemetry CSV and figures to this directory");
   simulate->add_flag("!--no-plots", sim.plots, "With --out, skip the figures");
 
+  flexctl::daemon::AnalyzeOptions analyze_opt;
+  CLI::App* analyze = app.add_subcommand(
+      "analyze", "Closed-loop poles and stability of a tuning on the configured plant");
+  analyze->add_option("--scheme", analyze_opt.scheme, "NC, MC, PC, MP or MIMO")
+      ->check(CLI::IsMember({"NC", "MC", "PC", "MP", "MIMO"}))
+      ->default_val("MP");
+  analyze->add_flag("--json", analyze_opt.json, "Print one JSON object");
+
   flexctl::daemon::RunCommandOptions run_opt;
   CLI::App* run = app.add_subcommand(
       "run", "Control in real time (SCHED_FIFO loop) on the configured DAQ backend");
@@ -110,6 +118,8 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(0.0, 1e7));
   run->add_flag("--json", run_opt.json, "Print one JSON object with the loop statistics");
   run->add_option("--out", run_opt.out_dir, "Directory for telemetry.csv and the fault report");
+  run->add_flag("--force", run_opt.force,
+                "Arm even if flexctl analyze predicts an unstable closed loop");
 
   std::string safe_backend;
   CLI::App* safe = app.add_subcommand(
@@ -166,6 +176,7 @@ int main(int argc, char** argv) {
     }
     if (model->parsed()) return flexctl::daemon::cmd_model(cfg, model_opt);
     if (simulate->parsed()) return flexctl::daemon::cmd_simulate(cfg, sim);
+    if (analyze->parsed()) return flexctl::daemon::cmd_analyze(cfg, analyze_opt);
     if (run->parsed()) return flexctl::daemon::cmd_run(cfg, run_opt);
     if (safe->parsed()) return flexctl::daemon::cmd_safe_outputs(cfg);
     if (daq_info->parsed()) return flexctl::daemon::cmd_daq_info(cfg);

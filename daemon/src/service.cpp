@@ -24,6 +24,7 @@
 #include <stdexcept>
 #include <vector>
 
+#include "flexctl/daemon/analyze.hpp"
 #include "flexctl/daemon/fault_report.hpp"
 #include "flexctl/daemon/json.hpp"
 #include "flexctl/daemon/setup.hpp"
@@ -307,6 +308,8 @@ struct Server::Impl {
     }
     const double duration = req.duration_s.value_or(0.0);
     try {
+      // The service arms nothing the analysis predicts unstable (there is no --force here).
+      check_stability(c, plant, req.scheme, models, false);
       scheme = build_scheme(c, req.scheme, models);
       std::filesystem::path dir;
       ++run_counter;

@@ -29,6 +29,12 @@ flexctl_add_test(daemon_alloc_test
   LIBS flexctl::daemon
   LABELS unit)
 
+flexctl_add_test(daemon_analyze_test
+  SOURCES analyze_test.cpp
+  LIBS flexctl::daemon
+  LABELS unit)
+add_dependencies(daemon_analyze_test flexctl)
+
 flexctl_add_test(daemon_service_test
   SOURCES service_test.cpp
   LIBS flexctl::daemon

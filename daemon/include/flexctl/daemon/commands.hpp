@@ -38,6 +38,13 @@ struct ModelOptions {
 };
 [[nodiscard]] int cmd_model(const config::Config& cfg, const ModelOptions& opt);
 
+/// `flexctl analyze`: closed-loop poles and stability of a tuning on the configured plant.
+struct AnalyzeOptions {
+  std::string scheme = "MP";  ///< NC, MC, PC, MP or MIMO
+  bool json = false;          ///< DESIGN.md section 7's JSON instead of text
+};
+[[nodiscard]] int cmd_analyze(const config::Config& cfg, const AnalyzeOptions& opt);
+
 /// `flexctl run`: a scheme in real time on the configured backend.
 struct RunCommandOptions {
   std::string scheme = "MP";  ///< NC, MC, PC, MP or MIMO
@@ -45,6 +52,7 @@ struct RunCommandOptions {
   double duration_s = 0.0;    ///< [s]; 0 = until SIGINT / SIGTERM or a fault
   bool json = false;          ///< one JSON object (metrics on sim, loop statistics)
   std::string out_dir;        ///< telemetry CSV and fault report; empty = a temporary directory
+  bool force = false;         ///< arm even if the predicted closed loop is unstable
 };
 [[nodiscard]] int cmd_run(const config::Config& cfg, const RunCommandOptions& opt);
 

@@ -1,0 +1,56 @@
+#include "flexctl/daemon/analyze.hpp"
+
+#include <spdlog/spdlog.h>
+
+#include <cstdio>
+#include <string>
+
+#include "flexctl/daemon/setup.hpp"
+
+namespace flexctl::daemon {
+
+namespace {
+
+/// Realisation threshold for identified models: their pulse responses carry noise of about
+/// 1e-3 of their peak (DESIGN.md section 4, mpc/realization.hpp), which ERA must not realise.
+constexpr double kIdentifiedRealizationThreshold = 1e-3;
+
+std::string fmt(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.6g", v);
+  return buf;
+}
+
+}  // namespace
+
+mpc::AnalysisResult analyze_tuning(const config::Config& cfg, const hal::BeamModel& plant,
+                                   mpc::SchemeKind kind, const mpc::PlantStepModels& models,
+                                   bool identified_models) {
+  mpc::ControllerParams params = cfg.controller;
+  params.scheme = kind;
+  const double ts = period_s(cfg);
+  const hal::ZohPlant z = hal::discretise_zoh(plant.A(), plant.B(), ts);
+  const mpc::DiscretePlant dp{z.Ad, z.Bd, plant.C()};
+  mpc::RealizationOptions options;
+  if (identified_models) options.relative_threshold = kIdentifiedRealizationThreshold;
+  return mpc::analyze(params, models, ts, dp, options);
+}
+
+void check_stability(const config::Config& cfg, const hal::BeamModel& plant, mpc::SchemeKind kind,
+                     const mpc::PlantStepModels& models, bool force, bool identified_models) {
+  const mpc::AnalysisResult r = analyze_tuning(cfg, plant, kind, models, identified_models);
+  if (r.stable) {
+    spdlog::debug("{}: predicted closed-loop spectral radius {:.6f}", mpc::to_string(kind),
+                  r.spectral_radius);
+    return;
+  }
+  const std::string what =
+      std::string(mpc::to_string(kind)) + " with this tuning is predicted unstable: closed-loop " +
+      "spectral radius " + fmt(r.spectral_radius) + " >= 1 (flexctl analyze --scheme " +
+      std::string(mpc::to_string(kind)) +
+      " shows the poles; look at controller.move_suppression, output_weight and the horizons)";
+  if (!force) throw UnstableTuningError(what + "; --force arms it anyway");
+  spdlog::warn("{}; armed because of --force", what);
+}
+
+}  // namespace flexctl::daemon

@@ -1,0 +1,111 @@
+#include <complex>
+#include <cstdio>
+#include <iostream>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "flexctl/daemon/analyze.hpp"
+#include "flexctl/daemon/commands.hpp"
+#include "flexctl/daemon/json.hpp"
+#include "flexctl/daemon/setup.hpp"
+
+namespace flexctl::daemon {
+
+namespace {
+
+const char* correction_name(mpc::Correction c) {
+  switch (c) {
+    case mpc::Correction::kBias:
+      return "bias";
+    case mpc::Correction::kSlope:
+      return "slope";
+    case mpc::Correction::kObserver:
+      return "observer";
+  }
+  return "unknown";
+}
+
+void mode_json(JsonWriter& j, const std::optional<mpc::VibrationMode>& m) {
+  if (!m) {
+    j.null();
+    return;
+  }
+  j.begin_object().key("freq_hz").value(m->freq_hz).key("damping_pct").value(m->damping_pct);
+  j.key("re").value(m->pole.real()).key("im").value(m->pole.imag()).end_object();
+}
+
+void print_mode(const char* what, const std::optional<mpc::VibrationMode>& m) {
+  if (!m) {
+    std::printf("%-28s none above %.1f Hz\n", what, mpc::kVibrationMinFreqHz);
+    return;
+  }
+  std::printf("%-28s %.4f Hz, damping %.3f %% (|p| = %.6f)\n", what, m->freq_hz, m->damping_pct,
+              std::abs(m->pole));
+}
+
+}  // namespace
+
+int cmd_analyze(const config::Config& cfg, const AnalyzeOptions& opt) {
+  const mpc::SchemeKind kind = mpc::parse_scheme(opt.scheme);
+  const hal::BeamModel plant(cfg.plant);
+  const mpc::PlantStepModels models =
+      exact_step_models(plant, period_s(cfg), model_length_samples(cfg));
+  const mpc::AnalysisResult r = analyze_tuning(cfg, plant, kind, models);
+  const char* configured = correction_name(cfg.controller.correction);
+
+  if (opt.json) {
+    JsonWriter j;
+    j.begin_object().key("scheme").value(mpc::to_string(kind));
+    j.key("model").value("exact");
+    j.key("stable").value(r.stable).key("spectral_radius").value(r.spectral_radius);
+    j.key("exact_models").value(r.exact_models);
+    j.key("correction_modelled").value("bias").key("correction_configured").value(configured);
+    auto poles = [&](const char* name, const std::vector<std::complex<double>>& ps) {
+      j.key(name).begin_array();
+      for (const auto& p : ps) {
+        j.begin_object().key("re").value(p.real()).key("im").value(p.imag()).end_object();
+      }
+      j.end_array();
+    };
+    poles("poles", r.poles);
+    poles("nominal_poles", r.nominal_poles);
+    // DESIGN.md section 7's "vibration": the pole pair that dominates the tip response.
+    j.key("vibration");
+    mode_json(j, r.dominant_vibration);
+    j.key("least_damped");
+    mode_json(j, r.vibration);
+    j.end_object();
+    std::cout << j.str() << "\n";
+    return kExitOk;
+  }
+
+  std::printf("flexctl analyze: preset %s, scheme %s, Ts %g ms, %s step models\n",
+              cfg.preset.c_str(), std::string(mpc::to_string(kind)).c_str(), cfg.loop.period_ms,
+              "exact ZOH");
+  std::printf("%-28s %s (spectral radius %.6f%s)\n", "closed loop",
+              r.stable ? "stable" : "UNSTABLE", r.spectral_radius,
+              r.exact_models ? ", nominal poles of the exact models" : "");
+  print_mode("dominant vibration", r.dominant_vibration);
+  print_mode("least damped vibration", r.vibration);
+  // With exact models the full spectrum also holds the open-loop plant poles (the rigid z = 1
+  // among them) that no controller moves; the verdict is on the nominal loop.
+  const auto& listed = r.exact_models ? r.nominal_poles : r.poles;
+  std::printf("%-28s %zu of %zu (largest |p| first):\n", r.exact_models ? "nominal poles" : "poles",
+              listed.size(), r.poles.size());
+  const std::size_t shown = listed.size() < 12 ? listed.size() : 12;
+  for (std::size_t i = 0; i < shown; ++i) {
+    const auto& p = listed[i];
+    std::printf("  %+.6f %+.6fi  |p| %.6f\n", p.real(), p.imag(), std::abs(p));
+  }
+  if (cfg.controller.correction != mpc::Correction::kBias) {
+    std::printf(
+        "note: the analysis models the bias correction of Eqs. 30-31; the configured %s "
+        "correction's filter is not part of this loop\n",
+        configured);
+  }
+  // A report, not a run: the verdict is in the output (and in "stable" with --json).
+  return kExitOk;
+}
+
+}  // namespace flexctl::daemon
