@@ -197,12 +197,14 @@ DisturbanceObserver::DisturbanceObserver(const Realization& model, int horizon,
   }
 
   x_ = Eigen::VectorXd::Zero(na);
+  pred_ = Eigen::VectorXd::Zero(F_.rows());
   next_ = Eigen::VectorXd::Zero(na);
   innovation_ = Eigen::VectorXd::Zero(p);
 }
 
 void DisturbanceObserver::reset() noexcept {
   x_.setZero();
+  pred_.setZero();
   innovation_.setZero();
 }
 
@@ -211,6 +213,7 @@ bool DisturbanceObserver::update(const Eigen::Ref<const Eigen::VectorXd>& r) noe
   innovation_ = r;
   innovation_.noalias() -= Ca_ * x_;
   x_.noalias() += M_ * innovation_;
+  pred_.noalias() = F_ * x_;
   return true;
 }
 
@@ -218,7 +221,7 @@ double DisturbanceObserver::correction(int i, int k) const noexcept {
   if (i < 0 || i >= n_cv() || k < 0 || k > horizon_) {
     return std::numeric_limits<double>::quiet_NaN();
   }
-  return F_.row(static_cast<Eigen::Index>(i) * (horizon_ + 1) + k).dot(x_);
+  return pred_(static_cast<Eigen::Index>(i) * (horizon_ + 1) + k);
 }
 
 void DisturbanceObserver::advance() noexcept {

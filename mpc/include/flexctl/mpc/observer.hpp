@@ -82,7 +82,9 @@ class DisturbanceObserver {
   [[nodiscard]] bool update(const Eigen::Ref<const Eigen::VectorXd>& r) noexcept;
 
   /// Estimated future deviation of CV i, k samples ahead (0 <= k <= horizon()):
-  /// C_i (A^k z + Gamma_k B_m w) [V]. NaN for an index out of range. @note Real-time safe.
+  /// C_i (A^k z + Gamma_k B_m w) [V], from the estimate of the last `update` (or 0 after
+  /// `reset`): all of them are computed there in one product, so reading the horizon costs no
+  /// more than a look-up. NaN for an index out of range. @note Real-time safe.
   [[nodiscard]] double correction(int i, int k) const noexcept;
 
   /// Time update after the move: z <- A z + B_m w, w <- w. @note Real-time safe.
@@ -124,6 +126,7 @@ class DisturbanceObserver {
   Eigen::MatrixXd
       F_;  // n_cv (horizon + 1) x n_a: row i (horizon + 1) + k = [C_i A^k, C_i Gamma_k B_m]
   Eigen::VectorXd x_;     // augmented estimate [z; w]
+  Eigen::VectorXd pred_;  // F_ x_ at the last update: correction(i, k) per row
   Eigen::VectorXd next_;  // workspace for advance()
   Eigen::VectorXd innovation_;
   double estimator_radius_ = 0.0;
