@@ -45,7 +45,18 @@ ControlCycle::ControlCycle(hal::Daq& daq, mpc::Scheme& scheme,
                            const config::SupervisorParams& supervisor, int overrun_burst,
                            const SensorContext& sensors, const CycleOptions& options)
     : daq_(daq),
-      scheme_(scheme),
+      scheme_law_(std::in_place, scheme),
+      law_(&*scheme_law_),
+      supervisor_(supervisor, overrun_burst, sensors),
+      history_(supervisor.history_cycles),
+      options_(options),
+      theta_gain_v_per_rad_(sensors.theta_gain_v_per_rad) {}
+
+ControlCycle::ControlCycle(hal::Daq& daq, CycleLaw& law, const config::SupervisorParams& supervisor,
+                           int overrun_burst, const SensorContext& sensors,
+                           const CycleOptions& options)
+    : daq_(daq),
+      law_(&law),
       supervisor_(supervisor, overrun_burst, sensors),
       history_(supervisor.history_cycles),
       options_(options),
@@ -80,14 +91,18 @@ const CycleRecord& ControlCycle::step(const CycleInput& in) noexcept {
     arm_requested_ = false;
     // Still SAFE here means this sample's input checks all passed.
     if (supervisor_.state() == SupervisorState::kSafe && supervisor_.arm()) {
-      scheme_.reset(r.y, mpc::Vec2{0.0, 0.0});  // SAFE held 0 V: bumpless from rest
+      law_->reset(r.y, mpc::Vec2{0.0, 0.0});  // SAFE held 0 V: bumpless from rest
     }
   }
 
   if (supervisor_.state() == SupervisorState::kArmed) {
     r.controlled = true;
-    r.dmc_status = scheme_.update(r.y, r.u_cmd);
-    (void)supervisor_.check_control(r.dmc_status, r.u_cmd);
+    r.dmc_status = law_->update(r.y, r.u_cmd);
+    if (const FaultInfo f = law_->fault(); f.fault != Fault::kNone) {
+      supervisor_.trip(f);  // FAULT below: the law's outputs of this sample are never written
+    } else {
+      (void)supervisor_.check_control(r.dmc_status, r.u_cmd);
+    }
   }
 
   if (supervisor_.state() == SupervisorState::kFault) {
@@ -104,7 +119,7 @@ const CycleRecord& ControlCycle::step(const CycleInput& in) noexcept {
       r.u_applied = {0.0, 0.0};
     } else if (supervisor_.state() == SupervisorState::kArmed) {
       // The profile learns the move really applied, never the unclipped one.
-      scheme_.commit(r.u_applied);
+      law_->commit(r.u_applied);
     }
   }
 

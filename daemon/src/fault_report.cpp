@@ -69,6 +69,10 @@ std::string describe(const FaultInfo& i) {
              ")";
     case Fault::kInternalError:
       return name + ": exception in the loop thread";
+    case Fault::kTravelLimit:
+      if (!std::isfinite(i.value)) return name + ": theta is " + num(i.value) + " (not a number)";
+      return name + ": |theta| = " + num(std::abs(i.value)) + " deg exceeds " + num(i.limit) +
+             " deg (identification.travel_limit_deg)";
   }
   return name;
 }

@@ -211,11 +211,34 @@ RtLoop::RtLoop(hal::Daq& daq, mpc::Scheme& scheme, const config::LoopParams& loo
       out_dir_(std::move(out_dir)),
       period_ns_(checked_period_ns(loop)),
       period_s_(static_cast<double>(period_ns_) * kNsToS),
-      max_cycles_(cycles_for(options_.duration_s, period_s_)),
+      max_cycles_(options_.cycles > 0 ? options_.cycles
+                                      : cycles_for(options_.duration_s, period_s_)),
       telemetry_(open_telemetry(out_dir_, options_, telemetry, period_s_)),
       cycle_(
           daq, scheme, supervisor, loop.overrun_burst, options_.sensors,
           CycleOptions{.sim = options_.sim, .telemetry = telemetry_.get(), .clock = &rt::now_ns}) {
+  finish_setup();
+}
+
+RtLoop::RtLoop(hal::Daq& daq, CycleLaw& law, const config::LoopParams& loop,
+               const config::SupervisorParams& supervisor, const config::TelemetryParams& telemetry,
+               std::filesystem::path out_dir, RunOptions options)
+    : daq_(daq),
+      loop_(loop),
+      options_(std::move(options)),
+      out_dir_(std::move(out_dir)),
+      period_ns_(checked_period_ns(loop)),
+      period_s_(static_cast<double>(period_ns_) * kNsToS),
+      max_cycles_(options_.cycles > 0 ? options_.cycles
+                                      : cycles_for(options_.duration_s, period_s_)),
+      telemetry_(open_telemetry(out_dir_, options_, telemetry, period_s_)),
+      cycle_(
+          daq, law, supervisor, loop.overrun_burst, options_.sensors,
+          CycleOptions{.sim = options_.sim, .telemetry = telemetry_.get(), .clock = &rt::now_ns}) {
+  finish_setup();
+}
+
+void RtLoop::finish_setup() {
   if (options_.prefault_stack_kib + 64 > options_.stack_kib) {
     throw std::invalid_argument(
         "prefault_stack_kib (" + std::to_string(options_.prefault_stack_kib) +

@@ -36,6 +36,8 @@ std::string_view to_string(Fault f) noexcept {
       return "qp_iteration_burst";
     case Fault::kInternalError:
       return "internal_error";
+    case Fault::kTravelLimit:
+      return "travel_limit";
   }
   return "unknown";
 }

@@ -6,9 +6,11 @@
 
 #include <cstdint>
 #include <limits>
+#include <optional>
 #include <vector>
 
 #include "flexctl/config/config.hpp"
+#include "flexctl/daemon/law.hpp"
 #include "flexctl/daemon/supervisor.hpp"
 #include "flexctl/hal/daq.hpp"
 #include "flexctl/mpc/scheme.hpp"
@@ -82,18 +84,28 @@ struct CycleOptions {
   ClockFn clock = nullptr;               ///< times compute_us when set; NaN otherwise
 };
 
-/// One sample: `daq.read -> supervisor.check -> (armed: scheme.update) -> daq.write ->
-/// scheme.commit(applied) -> history.push -> telemetry.try_push`.
+/// One sample: `daq.read -> supervisor.check -> (armed: law.update) -> daq.write ->
+/// law.commit(applied) -> history.push -> telemetry.try_push`. The law is a control scheme
+/// (SchemeLaw) or the identification plan (PlanLaw, identify.hpp).
 ///
-/// Outputs are 0 V unless ARMED. The first failed check latches a fault and writes 0 V to
-/// every output in that same sample (`daq.make_safe()`); every later sample keeps them at 0 V.
-/// Arming happens at the start of a sample whose input checks pass, after `request_arm()`; the
-/// scheme is reset from that sample's measurement (bumpless) and drives the same sample.
+/// Outputs are 0 V unless ARMED. The first failed check, or a fault the law reports from its
+/// update, latches a fault and writes 0 V to every output in that same sample
+/// (`daq.make_safe()`); every later sample keeps them at 0 V. Arming happens at the start of a
+/// sample whose input checks pass, after `request_arm()`; the law is reset from that sample's
+/// measurement (bumpless) and drives the same sample.
 class ControlCycle {
  public:
+  /// A cycle driven by a control scheme, which must outlive it.
   /// @throws std::invalid_argument from the Supervisor or CycleHistory on bad settings.
   ControlCycle(hal::Daq& daq, mpc::Scheme& scheme, const config::SupervisorParams& supervisor,
                int overrun_burst, const SensorContext& sensors, const CycleOptions& options = {});
+  /// A cycle driven by any law, which must outlive it.
+  /// @throws std::invalid_argument from the Supervisor or CycleHistory on bad settings.
+  ControlCycle(hal::Daq& daq, CycleLaw& law, const config::SupervisorParams& supervisor,
+               int overrun_burst, const SensorContext& sensors, const CycleOptions& options = {});
+  // The law pointer may point into this object (the scheme's adapter): no copies, no moves.
+  ControlCycle(const ControlCycle&) = delete;
+  ControlCycle& operator=(const ControlCycle&) = delete;
 
   /// Asks to arm at the next sample. Refused there if a fault is latched or that sample's input
   /// checks fail. @note Real-time safe; same thread as step().
@@ -126,7 +138,8 @@ class ControlCycle {
   void note_fault(SupervisorState before, std::uint64_t sample, double t_s) noexcept;
 
   hal::Daq& daq_;
-  mpc::Scheme& scheme_;
+  std::optional<SchemeLaw> scheme_law_;  // set when built from a scheme
+  CycleLaw* law_;                        // scheme_law_ or the caller's law
   Supervisor supervisor_;
   CycleHistory history_;
   CycleOptions options_;

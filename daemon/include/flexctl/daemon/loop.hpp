@@ -36,6 +36,7 @@
 #include "flexctl/daemon/cycle.hpp"
 #include "flexctl/daemon/fault_report.hpp"
 #include "flexctl/daemon/json.hpp"
+#include "flexctl/daemon/law.hpp"
 #include "flexctl/daemon/rt.hpp"
 #include "flexctl/daemon/supervisor.hpp"
 #include "flexctl/daemon/telemetry.hpp"
@@ -193,7 +194,9 @@ struct LoopHooks {
 struct RunOptions {
   LoopMode mode = LoopMode::kRealTime;
   double duration_s = 0.0;  ///< run length [s]; 0 = until stopped or faulted
-  SensorContext sensors;    ///< see `sensor_context(cfg)`
+  /// Run length in samples; when > 0 it replaces duration_s (a plan of exactly N samples).
+  std::uint64_t cycles = 0;
+  SensorContext sensors;  ///< see `sensor_context(cfg)`
   /// The DAQ as a SimDaq, for the truth columns (nullptr on hardware). For a real-time run the
   /// caller also calls `set_real_time(true)` on it, so its slow-read faults really sleep.
   const hal::SimDaq* sim = nullptr;
@@ -218,6 +221,10 @@ class RtLoop {
   /// @throws std::invalid_argument naming the setting (`loop.period_ms`, `supervisor.*`, ...),
   /// std::runtime_error when the output files cannot be created.
   RtLoop(hal::Daq& daq, mpc::Scheme& scheme, const config::LoopParams& loop,
+         const config::SupervisorParams& supervisor, const config::TelemetryParams& telemetry,
+         std::filesystem::path out_dir, RunOptions options = {});
+  /// Same, with the cycle driven by any law (identification's PlanLaw), which must outlive it.
+  RtLoop(hal::Daq& daq, CycleLaw& law, const config::LoopParams& loop,
          const config::SupervisorParams& supervisor, const config::TelemetryParams& telemetry,
          std::filesystem::path out_dir, RunOptions options = {});
   /// Stops and joins a loop still running (outputs zeroed by the thread's exit path).
@@ -270,6 +277,7 @@ class RtLoop {
   [[nodiscard]] std::filesystem::path telemetry_path() const;
 
  private:
+  void finish_setup();  // what both constructors do after the members
   static void* thread_entry(void* self) noexcept;
   void thread_main() noexcept;
   void run_cycles() noexcept;

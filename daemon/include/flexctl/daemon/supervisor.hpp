@@ -31,6 +31,7 @@ enum class Fault : std::uint8_t {
   kNonFiniteOutput,   ///< the controller produced a NaN or infinite move
   kQpIterationBurst,  ///< `supervisor.qp_iteration_limit_burst` QP iteration limits in a row
   kInternalError,     ///< an exception reached the loop wrapper
+  kTravelLimit,       ///< identification: |theta| > identification.travel_limit_deg
 };
 
 /// Name of a fault as used in telemetry, fault reports and JSON. @note Real-time safe.
