@@ -19,13 +19,26 @@ PAIRS = [("v_theta_per_v_m", "V_theta per v_m [V/V]"), ("v_vib_per_v_m", "V_vib 
          ("v_theta_per_v_p", "V_theta per v_p [V/V]"), ("v_vib_per_v_p", "V_vib per v_p [V/V]")]
 
 
+def leading_comments(path):
+    """Number of '#' lines before the header row: genfromtxt's names=True would otherwise take
+    the first comment line for the column names."""
+    n = 0
+    with open(path) as f:
+        for line in f:
+            if not line.startswith("#"):
+                break
+            n += 1
+    return n
+
+
 def main(argv):
     if len(argv) < 2:
         print(__doc__, file=sys.stderr)
         return 2
     fig, axes = plt.subplots(2, 2, figsize=(10, 7), sharex=True)
     for path in argv[1:]:
-        d = np.genfromtxt(path, delimiter=",", comments="#", names=True)
+        d = np.genfromtxt(path, delimiter=",", comments="#", names=True,
+                          skip_header=leading_comments(path))
         for ax, (col, label) in zip(axes.flat, PAIRS):
             ax.plot(d["t_s"], d[col], lw=0.8, label=os.path.basename(path))
             ax.set_ylabel(label)
