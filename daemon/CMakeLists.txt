@@ -15,6 +15,8 @@ add_library(flexctl_daemon
   src/cmd_simulate.cpp
   src/cmd_model.cpp
   src/cmd_run.cpp
+  src/identify.cpp
+  src/cmd_identify.cpp
   src/cmd_daq_info.cpp
   src/service.cpp
   src/cmd_serve.cpp
@@ -24,7 +26,8 @@ target_include_directories(flexctl_daemon PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
   $<BUILD_INTERFACE:${CMAKE_CURRENT_BINARY_DIR}/generated>)
 target_link_libraries(flexctl_daemon
-  PUBLIC flexctl::config flexctl::hal flexctl::mpc spdlog::spdlog Threads::Threads
+  PUBLIC flexctl::config flexctl::hal flexctl::mpc flexctl::identification spdlog::spdlog
+    Threads::Threads
   PRIVATE flexctl_warnings)
 # sd_notify / sd_watchdog_enabled and spdlog's systemd (journal) sink.
 target_link_libraries(flexctl_daemon PRIVATE PkgConfig::SYSTEMD)

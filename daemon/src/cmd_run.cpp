@@ -75,7 +75,7 @@ int cmd_run(const config::Config& cfg, const RunCommandOptions& opt) {
 
   const hal::BeamModel plant(cfg.plant);
   const double ts = period_s(cfg);
-  const mpc::PlantStepModels models = exact_step_models(plant, ts, model_length_samples(cfg));
+  const mpc::PlantStepModels models = step_models_for(cfg, plant, opt.model_path);
   std::unique_ptr<mpc::Scheme> scheme = build_scheme(cfg, kind, models);
   std::unique_ptr<hal::Daq> daq = make_daq(cfg, plant, true);
 

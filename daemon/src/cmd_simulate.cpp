@@ -123,8 +123,10 @@ int cmd_simulate(const config::Config& cfg, const SimulateOptions& opt) {
   }
   if (!opt.out_dir.empty()) std::filesystem::create_directories(opt.out_dir);
   const hal::BeamModel plant(cfg.plant);
-  const double ts = period_s(cfg);
-  const mpc::PlantStepModels models = exact_step_models(plant, ts, model_length_samples(cfg));
+  const mpc::PlantStepModels models = step_models_for(cfg, plant, opt.model_path);
+  spdlog::info("step models: {}", opt.model_path.empty()
+                                      ? std::string("exact ZOH models of the plant")
+                                      : "identified, " + opt.model_path);
 
   const bool tty = isatty(STDERR_FILENO) == 1;
   std::vector<SimulationResult> results;

@@ -97,6 +97,8 @@ int main(int argc, char** argv) {
   simulate->add_flag("--json", sim.json, "Print one JSON object instead of the table");
   simulate->add_option("--out", sim.out_dir, "Write telemetry CSV and figures to this directory");
   simulate->add_flag("!--no-plots", sim.plots, "With --out, skip the figures");
+  simulate->add_option("--model", sim.model_path,
+                       "Control with the step models of this file (flexctl identify)");
 
   flexctl::daemon::RunCommandOptions run_opt;
   CLI::App* run = app.add_subcommand(
@@ -110,6 +112,20 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(0.0, 1e7));
   run->add_flag("--json", run_opt.json, "Print one JSON object with the loop statistics");
   run->add_option("--out", run_opt.out_dir, "Directory for telemetry.csv and the fault report");
+  run->add_option("--model", run_opt.model_path,
+                  "Control with the step models of this file (flexctl identify)");
+
+  flexctl::daemon::IdentifyOptions id_opt;
+  CLI::App* identify = app.add_subcommand(
+      "identify", "Play the step-test plan (identification.*) and write the step-model file");
+  identify->add_option("--backend", id_opt.backend, "sim or comedi (default: daq.backend)")
+      ->check(CLI::IsMember({"sim", "comedi"}));
+  identify->add_option("--out", id_opt.out, "Model file to write (YAML)")->required();
+  identify->add_flag("--real-time", id_opt.real_time,
+                     "On sim, pace the plan at the loop period (comedi always does)");
+  identify->add_option("--plot", id_opt.plot_dir,
+                       "Write identified (on sim also exact) step responses and a figure here");
+  identify->add_flag("--json", id_opt.json, "Print one JSON object instead of the table");
 
   std::string safe_backend;
   CLI::App* safe = app.add_subcommand(
@@ -155,7 +171,8 @@ int main(int argc, char** argv) {
   setup_logging(g.log_level);
   // --backend is a configuration override like any --set, so it is validated with the rest
   // (e.g. daq.ideal with comedi) and comes last.
-  for (const std::string* b : {&run_opt.backend, &safe_backend, &serve_opt.backend}) {
+  for (const std::string* b :
+       {&run_opt.backend, &safe_backend, &serve_opt.backend, &id_opt.backend}) {
     if (!b->empty()) g.overrides.push_back("daq.backend=" + *b);
   }
   try {
@@ -167,6 +184,7 @@ int main(int argc, char** argv) {
     if (model->parsed()) return flexctl::daemon::cmd_model(cfg, model_opt);
     if (simulate->parsed()) return flexctl::daemon::cmd_simulate(cfg, sim);
     if (run->parsed()) return flexctl::daemon::cmd_run(cfg, run_opt);
+    if (identify->parsed()) return flexctl::daemon::cmd_identify(cfg, id_opt);
     if (safe->parsed()) return flexctl::daemon::cmd_safe_outputs(cfg);
     if (daq_info->parsed()) return flexctl::daemon::cmd_daq_info(cfg);
     if (serve->parsed()) return flexctl::daemon::cmd_serve(cfg, serve_opt);

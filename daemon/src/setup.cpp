@@ -1,7 +1,9 @@
 #include "flexctl/daemon/setup.hpp"
 
+#include <spdlog/fmt/fmt.h>
 #include <spdlog/spdlog.h>
 
+#include "flexctl/config/model_file.hpp"
 #include "flexctl/hal/sim_daq.hpp"
 #if FLEXCTL_HAVE_COMEDI
 #include "flexctl/hal/comedi_daq.hpp"
@@ -36,6 +38,58 @@ mpc::PlantStepModels exact_step_models(const hal::BeamModel& model, double ts_s,
     }
   }
   return m;
+}
+
+mpc::PlantStepModels step_models_for(const config::Config& cfg, const hal::BeamModel& plant,
+                                     const std::string& model_path) {
+  const double ts = period_s(cfg);
+  const int length = model_length_samples(cfg);
+  if (model_path.empty()) return exact_step_models(plant, ts, length);
+
+  config::ModelFile file;
+  try {
+    file = config::read_model_file(model_path);
+    config::check_compatible(file, ts);
+  } catch (const config::ConfigError& e) {
+    throw std::invalid_argument(e.what());  // the reader's message names the file and line
+  }
+  const std::string where = "model file " + model_path;
+  mpc::PlantStepModels out;
+  out.ts_s = file.models.ts_s;
+  for (int cv = 0; cv < 2; ++cv) {
+    for (int mv = 0; mv < 2; ++mv) {
+      const mpc::StepModel& m =
+          file.models.pair[static_cast<std::size_t>(cv)][static_cast<std::size_t>(mv)];
+      const char* key = config::model_pair_key(cv, mv);
+      if (m.length() < length) {
+        throw std::invalid_argument(fmt::format(
+            "{}: {} has {} coefficients, but controller.model_length_s = {:g} s needs {} at "
+            "Ts = {:g} s; identify with a longer identification.hold_s or shorten the model length",
+            where, key, m.length(), cfg.controller.model_length_s, length, ts));
+      }
+      const bool integrating = cv == 0 && mv == 0;
+      if (m.integrating() != integrating) {
+        throw std::invalid_argument(
+            where + ": " + key + " is " + (m.integrating() ? "integrating" : "self-regulating") +
+            ", but the controller models " + key + " as " +
+            (integrating ? "integrating (the joint angle integrates the motor voltage)"
+                         : "self-regulating") +
+            "; the identification did not see the plant's structure: identify again");
+      }
+      out.pair[static_cast<std::size_t>(cv)][static_cast<std::size_t>(mv)] =
+          mpc::StepModel(m.coefficients().head(length), integrating);
+    }
+  }
+  const Eigen::Index file_length = file.models.pair[0][0].length();
+  if (file_length > length) {
+    spdlog::info("{}: using the first {} of {} coefficients per pair (controller.model_length_s)",
+                 where, length, file_length);
+  }
+  if (!file.metadata.rig_name.empty() && file.metadata.rig_name != cfg.rig_name) {
+    spdlog::warn("{} was identified on rig '{}', this configuration is rig '{}'", where,
+                 file.metadata.rig_name, cfg.rig_name);
+  }
+  return out;
 }
 
 std::unique_ptr<mpc::Scheme> build_scheme(const config::Config& cfg, mpc::SchemeKind kind,

@@ -26,6 +26,7 @@ struct SimulateOptions {
   bool json = false;           ///< one JSON object on stdout instead of the table
   std::string out_dir;         ///< telemetry CSV and figures per scheme; empty = none
   bool plots = true;           ///< run tools/plot_simulation.py when out_dir is set
+  std::string model_path;      ///< identified model file (step_models_for); empty = exact models
 };
 [[nodiscard]] int cmd_simulate(const config::Config& cfg, const SimulateOptions& opt);
 
@@ -45,8 +46,21 @@ struct RunCommandOptions {
   double duration_s = 0.0;    ///< [s]; 0 = until SIGINT / SIGTERM or a fault
   bool json = false;          ///< one JSON object (metrics on sim, loop statistics)
   std::string out_dir;        ///< telemetry CSV and fault report; empty = a temporary directory
+  std::string model_path;     ///< identified model file (step_models_for); empty = exact models
 };
 [[nodiscard]] int cmd_run(const config::Config& cfg, const RunCommandOptions& opt);
+
+/// `flexctl identify`: the step-test plan through the loop, estimation, the model file.
+/// Exit codes: 0 model written, 3 aborted by a fault (travel limit...; outputs at 0 V, no
+/// model), 1 interrupted or nothing usable estimated, 2 bad configuration or --out.
+struct IdentifyOptions {
+  std::string backend;     ///< sim or comedi; main() turns it into a daq.backend override
+  std::string out;         ///< model file to write (YAML, config/model_file.hpp)
+  bool real_time = false;  ///< sim: pace the plan at Ts (comedi always does)
+  std::string plot_dir;    ///< write identified (and on sim exact) step responses + figure here
+  bool json = false;       ///< one JSON object instead of the table
+};
+[[nodiscard]] int cmd_identify(const config::Config& cfg, const IdentifyOptions& opt);
 
 /// `flexctl safe-outputs`: 0 V on every output from a fresh process (ExecStopPost).
 [[nodiscard]] int cmd_safe_outputs(const config::Config& cfg);

@@ -5,6 +5,7 @@
 /// built from the effective configuration. Not real-time safe (allocates, throws).
 
 #include <memory>
+#include <string>
 
 #include "flexctl/config/config.hpp"
 #include "flexctl/hal/beam_model.hpp"
@@ -27,6 +28,24 @@ namespace flexctl::daemon {
 /// model is identified. theta <- v_m integrates (constant-slope tail); the others hold.
 [[nodiscard]] mpc::PlantStepModels exact_step_models(const hal::BeamModel& model, double ts_s,
                                                      int length);
+
+/// The step models a controller of `cfg` uses: the exact ZOH models of `plant` when
+/// `model_path` is empty, else the identified models of that model file (`flexctl identify`),
+/// checked against the configuration and used whole or not at all:
+/// - the file must read and validate (schema, every pair, `end: true`, checksum);
+/// - its ts_s must be loop.period_ms (coefficients are per sample);
+/// - it must hold at least controller.model_length_s / Ts coefficients per pair. A longer model
+///   is truncated to that length: the DMC only ever uses a_1..a_Nm and continues with its tail
+///   rule, exactly what it does with the exact models. A shorter one is refused: the missing
+///   coefficients would have to be invented;
+/// - the pairs must have the plant's structure: theta <- v_m integrating (the joint angle
+///   integrates the motor voltage), the other three self-regulating; anything else would make
+///   the DMC extrapolate the wrong tail.
+/// @throws std::invalid_argument (exit code 2) whose message names the file and what is wrong.
+/// @note Not real-time safe.
+[[nodiscard]] mpc::PlantStepModels step_models_for(const config::Config& cfg,
+                                                   const hal::BeamModel& plant,
+                                                   const std::string& model_path);
 
 /// The configured scheme (kind overrides controller.scheme) on the given step models.
 /// @throws std::invalid_argument naming the setting at fault.

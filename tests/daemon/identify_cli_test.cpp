@@ -1,0 +1,192 @@
+// The model file's round trip through the flexctl binary: identify on the simulated rig, then
+// simulate --model with it, and every way a model file can be unfit (corrupted digit,
+// truncation, another Ts, a missing pair, too short) refused with exit code 2 and a message
+// that names the problem; identify's travel-limit abort exits 3 with 0 V outputs.
+
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+
+namespace {
+
+namespace fs = std::filesystem;
+
+struct Result {
+  int code = -1;
+  std::string output;  // stdout and stderr
+};
+
+Result flexctl(const std::string& args) {
+  const std::string cmd = std::string(FLEXCTL_BINARY) + " " + args + " 2>&1";
+  Result r;
+  FILE* p = ::popen(cmd.c_str(), "r");
+  if (p == nullptr) return r;
+  char buf[4096];
+  std::size_t n = 0;
+  while ((n = std::fread(buf, 1, sizeof buf, p)) > 0) r.output.append(buf, n);
+  const int status = ::pclose(p);
+  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return r;
+}
+
+std::string read_text(const fs::path& p) {
+  std::ifstream f(p);
+  std::stringstream ss;
+  ss << f.rdbuf();
+  return ss.str();
+}
+
+void write_text(const fs::path& p, const std::string& s) { std::ofstream(p) << s; }
+
+bool contains(const std::string& s, const std::string& what) {
+  return s.find(what) != std::string::npos;
+}
+
+class IdentifyCli : public ::testing::Test {
+ protected:
+  /// One identification on the sim for the whole suite (the plan is ~390 s of stepped time).
+  static void SetUpTestSuite() {
+    dir_ = fs::path(::testing::TempDir()) / "flexctl_identify_cli_test";
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+    identify_ = flexctl("identify --backend sim --out " + model().string());
+  }
+  static fs::path model() { return dir_ / "model.yaml"; }
+  /// A copy of the identified file with `edit` applied to its text.
+  static fs::path edited(const std::string& name, std::string (*edit)(std::string)) {
+    const fs::path p = dir_ / name;
+    write_text(p, edit(read_text(model())));
+    return p;
+  }
+  static Result simulate_with(const fs::path& file, const std::string& extra = {}) {
+    return flexctl("simulate --scheme MP --duration 1 --json --model " + file.string() + " " +
+                   extra);
+  }
+
+  static fs::path dir_;
+  static Result identify_;
+};
+
+fs::path IdentifyCli::dir_;
+Result IdentifyCli::identify_;
+
+TEST_F(IdentifyCli, IdentifyWritesAModelThatSimulateUses) {
+  ASSERT_EQ(identify_.code, 0) << identify_.output;
+  EXPECT_TRUE(contains(identify_.output, "V_theta <- v_m")) << identify_.output;
+  EXPECT_TRUE(contains(identify_.output, "suggested prediction horizon")) << identify_.output;
+  EXPECT_TRUE(fs::is_regular_file(model()));
+  const Result r = simulate_with(model());
+  EXPECT_EQ(r.code, 0) << r.output;
+  EXPECT_TRUE(contains(r.output, "\"scheme\":\"MP\"")) << r.output;
+  EXPECT_TRUE(contains(r.output, "identified")) << r.output;
+}
+
+TEST_F(IdentifyCli, PlotWritesIdentifiedAndExactStepResponses) {
+  const fs::path plot = dir_ / "plot";
+  const Result r = flexctl("identify --json --out " + (dir_ / "plotted.yaml").string() +
+                           " --plot " + plot.string());
+  EXPECT_TRUE(fs::is_regular_file(plot / "identified.csv")) << r.output;
+  EXPECT_TRUE(fs::is_regular_file(plot / "exact.csv")) << r.output;
+  EXPECT_TRUE(contains(r.output, "\"identify\":{")) << r.output;
+  // The figure needs the python3 on PATH to have matplotlib (tools/install-deps installs it).
+  if (std::system("python3 -c 'import matplotlib' >/dev/null 2>&1") != 0) {
+    GTEST_SKIP() << "python3 on PATH has no matplotlib: the figure cannot be drawn";
+  }
+  EXPECT_EQ(r.code, 0) << r.output;
+  EXPECT_TRUE(fs::is_regular_file(plot / "step_responses.png")) << r.output;
+}
+
+TEST_F(IdentifyCli, ALongerModelIsTruncatedAShorterOneRefused) {
+  ASSERT_EQ(identify_.code, 0) << identify_.output;
+  const Result shorter = simulate_with(model(), "--set controller.model_length_s=20");
+  EXPECT_EQ(shorter.code, 0) << shorter.output;
+  EXPECT_TRUE(contains(shorter.output, "using the first 2000 of 3000")) << shorter.output;
+  const Result longer = simulate_with(model(), "--set controller.model_length_s=40");
+  EXPECT_EQ(longer.code, 2) << longer.output;
+  EXPECT_TRUE(contains(longer.output, model().string())) << longer.output;
+  EXPECT_TRUE(contains(longer.output, "has 3000 coefficients")) << longer.output;
+}
+
+TEST_F(IdentifyCli, ACorruptedDigitIsRefusedByTheChecksum) {
+  ASSERT_EQ(identify_.code, 0) << identify_.output;
+  const fs::path p = edited("corrupted.yaml", [](std::string s) {
+    // One digit of the first coefficient list, well inside the numbers.
+    std::size_t at = s.find("coefficients:");
+    at = s.find_first_of("123456789", s.find(',', at) + 1);
+    s[at] = s[at] == '9' ? '8' : static_cast<char>(s[at] + 1);
+    return s;
+  });
+  const Result r = simulate_with(p);
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_TRUE(contains(r.output, p.string())) << r.output;
+  EXPECT_TRUE(contains(r.output, "checksum")) << r.output;
+}
+
+TEST_F(IdentifyCli, ATruncatedFileIsRefused) {
+  ASSERT_EQ(identify_.code, 0) << identify_.output;
+  // Cut inside the numbers, like an interrupted copy: no longer YAML.
+  const fs::path cut =
+      edited("truncated.yaml", [](std::string s) { return s.substr(0, s.size() * 3 / 4); });
+  // Cut after a whole pair: still valid YAML with every key, only the final mark is missing.
+  const fs::path no_end =
+      edited("truncated_end.yaml", [](std::string s) { return s.substr(0, s.rfind("end: true")); });
+  const Result r1 = simulate_with(cut);
+  EXPECT_EQ(r1.code, 2) << r1.output;
+  EXPECT_TRUE(contains(r1.output, cut.string())) << r1.output;
+  const Result r2 = simulate_with(no_end);
+  EXPECT_EQ(r2.code, 2) << r2.output;
+  EXPECT_TRUE(contains(r2.output, no_end.string())) << r2.output;
+  EXPECT_TRUE(contains(r2.output, "truncated")) << r2.output;
+}
+
+TEST_F(IdentifyCli, AnotherSamplePeriodIsRefusedNamingBoth) {
+  ASSERT_EQ(identify_.code, 0) << identify_.output;
+  const Result r = simulate_with(model(), "--set loop.period_ms=5");
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_TRUE(contains(r.output, model().string())) << r.output;
+  EXPECT_TRUE(contains(r.output, "ts_s = 0.01")) << r.output;
+  EXPECT_TRUE(contains(r.output, "loop.period_ms is 5")) << r.output;
+}
+
+TEST_F(IdentifyCli, AMissingPairIsRefusedNamingIt) {
+  ASSERT_EQ(identify_.code, 0) << identify_.output;
+  const fs::path p = edited("missing_pair.yaml", [](std::string s) {
+    // Drop the vibration_pzt block: from its key to the next top-level key.
+    const std::size_t begin = s.find("\nvibration_pzt:");
+    const std::size_t end = s.find("\nchecksum:", begin);
+    return s.erase(begin, end - begin);
+  });
+  const Result r = simulate_with(p);
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_TRUE(contains(r.output, p.string())) << r.output;
+  EXPECT_TRUE(contains(r.output, "vibration_pzt")) << r.output;
+}
+
+TEST_F(IdentifyCli, RunRefusesAMissingModelFileBeforeTouchingTheDaq) {
+  const Result r =
+      flexctl("run --scheme MP --duration 0.1 --model " + (dir_ / "no-such-model.yaml").string());
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_TRUE(contains(r.output, "no-such-model.yaml")) << r.output;
+}
+
+TEST_F(IdentifyCli, TravelLimitAbortsWithZeroOutputsAndExitCode3) {
+  const fs::path out = dir_ / "aborted.yaml";
+  const Result r = flexctl(
+      "identify --backend sim --json --set identification.travel_limit_deg=1 "
+      "--out " +
+      out.string());
+  EXPECT_EQ(r.code, 3) << r.output;
+  EXPECT_TRUE(contains(r.output, "travel_limit")) << r.output;
+  EXPECT_TRUE(contains(r.output, "identification.travel_limit_deg")) << r.output;
+  EXPECT_TRUE(contains(r.output, "every output was set to 0 V")) << r.output;
+  EXPECT_TRUE(contains(r.output, "\"u_applied_v\":[0,0]")) << r.output;
+  EXPECT_FALSE(fs::exists(out));  // no model from an aborted test
+}
+
+}  // namespace
