@@ -24,7 +24,9 @@
 #include <stdexcept>
 #include <vector>
 
+#include "flexctl/config/model_file.hpp"
 #include "flexctl/daemon/fault_report.hpp"
+#include "flexctl/daemon/identify.hpp"
 #include "flexctl/daemon/json.hpp"
 #include "flexctl/daemon/setup.hpp"
 #include "flexctl/daemon/supervisor.hpp"
@@ -286,12 +288,93 @@ struct Server::Impl {
 
   // --- runs -----------------------------------------------------------------------------------
 
-  [[nodiscard]] bool run_active() const noexcept { return loop != nullptr; }
+  /// The loop of the active run (a scheme or an identification), nullptr when idle.
+  [[nodiscard]] RtLoop* active() const noexcept {
+    if (loop) return loop.get();
+    if (ident) return &ident->loop();
+    return nullptr;
+  }
+  [[nodiscard]] bool run_active() const noexcept { return active() != nullptr; }
+  /// What the active (or last) run is called in answers: the scheme, or "identify".
+  [[nodiscard]] std::string run_name(bool identify, mpc::SchemeKind k) const {
+    return identify ? std::string("identify") : std::string(mpc::to_string(k));
+  }
+
+  /// A new directory for the run's files under the output directory (empty path without one).
+  std::filesystem::path run_dir(const std::string& what) {
+    ++run_counter;
+    if (opts.out_dir.empty()) return {};
+    char stamp[32];
+    const std::time_t now = std::time(nullptr);
+    std::tm tm{};
+    gmtime_r(&now, &tm);
+    std::strftime(stamp, sizeof stamp, "%Y%m%dT%H%M%SZ", &tm);
+    const std::filesystem::path dir =
+        opts.out_dir / (std::string(stamp) + "-" + std::to_string(run_counter) + "-" + what);
+    std::filesystem::create_directories(dir);
+    return dir;
+  }
+
+  std::string start_identify() {
+    if (run_active()) {
+      return "error a run is active (" + run_name(run_identify, run_scheme) + "); stop it first";
+    }
+    if (opts.out_dir.empty()) {
+      return "error identify needs an output directory for the model file (serve --out, or "
+             "$STATE_DIRECTORY)";
+    }
+    std::filesystem::path dir;
+    try {
+      dir = run_dir("identify");
+      RunOptions ro;
+      ro.mode = opts.mode;
+      ro.sensors = sensor_context(cfg);
+      ro.sim = dynamic_cast<const hal::SimDaq*>(daq.get());
+      ro.telemetry.title = "flexctl serve identify (" + cfg.daq.backend + ")";
+      ro.telemetry.theta_is_truth = ro.sim != nullptr;
+      ro.telemetry.config_summary = "preset " + cfg.preset + ", rig " + cfg.rig_name;
+      ro.handle_signals = false;  // the service's signalfd sees SIGINT/SIGTERM
+      ro.lock_memory = opts.lock_memory;
+      ro.hold_dma_latency = opts.hold_dma_latency;
+      ident = std::make_unique<IdentificationRun>(cfg, *daq, ro, dir);
+      ident->start();
+    } catch (const std::exception& e) {
+      ident.reset();
+      (void)daq->make_safe();
+      spdlog::error("identify refused: {}", e.what());
+      return "error identify refused: " + std::string(e.what());
+    }
+    run_identify = true;
+    run_setpoint_deg = 0.0;
+    run_duration_s = ident->plan().duration_s();
+    run_model = (dir / "model.yaml").string();
+    watchdog.run_started();
+    const std::string what = std::to_string(ident->plan().length()) + " samples (" +
+                             fmt_num(run_duration_s) + " s), model " + run_model;
+    spdlog::info("identify: {}", what);
+    notify("STATUS=identifying " + what);
+    return "ok identifying " + what;
+  }
+
+  /// After a complete identification: estimation and the model file, on this (service) thread
+  /// with the outputs at 0 V; well under a second for the rig. Returns what went wrong, if
+  /// anything.
+  std::string estimate_and_write() {
+    try {
+      const identification::Identification id = estimate_run(*ident);
+      config::write_model_file(run_model, id.models,
+                               model_metadata(cfg, cfg.daq.backend, id.report));
+      spdlog::info("identify: model written to {}\n{}", run_model, format_identification(id, cfg));
+      return {};
+    } catch (const std::exception& e) {
+      spdlog::error("identify: no model written: {}", e.what());
+      return std::string("estimation: ") + e.what();
+    }
+  }
 
   std::string start_run(const Request& req) {
-    if (loop) {
-      return "error a run is active (" + std::string(mpc::to_string(run_scheme)) +
-             "); stop it first";
+    if (run_active()) {
+      return "error a run is active (" + run_name(run_identify, run_scheme) + "); stop it first";
     }
     config::Config c = cfg;
     if (req.setpoint_deg) c.motion.setpoint_deg = *req.setpoint_deg;
@@ -308,18 +391,7 @@ struct Server::Impl {
     const double duration = req.duration_s.value_or(0.0);
     try {
       scheme = build_scheme(c, req.scheme, models);
-      std::filesystem::path dir;
-      ++run_counter;
-      if (!opts.out_dir.empty()) {
-        char stamp[32];
-        const std::time_t now = std::time(nullptr);
-        std::tm tm{};
-        gmtime_r(&now, &tm);
-        std::strftime(stamp, sizeof stamp, "%Y%m%dT%H%M%SZ", &tm);
-        dir = opts.out_dir / (std::string(stamp) + "-" + std::to_string(run_counter) + "-" +
-                              std::string(mpc::to_string(req.scheme)));
-        std::filesystem::create_directories(dir);
-      }
+      const std::filesystem::path dir = run_dir(std::string(mpc::to_string(req.scheme)));
       RunOptions ro;
       ro.mode = opts.mode;
       ro.duration_s = duration;
@@ -343,6 +415,7 @@ struct Server::Impl {
       spdlog::error("run {} refused: {}", mpc::to_string(req.scheme), e.what());
       return "error run refused: " + std::string(e.what());
     }
+    run_identify = false;
     run_scheme = req.scheme;
     run_setpoint_deg = sp;
     run_duration_s = duration;
@@ -357,38 +430,46 @@ struct Server::Impl {
 
   /// Reaps a finished loop (or stops it first when `force`): statistics, fault text, 0 V.
   void finish_run(bool force) {
-    if (!loop) return;
-    if (!force && loop->running()) return;
-    if (force) loop->request_stop();
-    const LoopExit exit = loop->wait();
-    last_stats = loop->stats();
+    RtLoop* l = active();
+    if (l == nullptr) return;
+    if (!force && l->running()) return;
+    if (force) l->request_stop();
+    const LoopExit exit = l->wait();
+    last_stats = l->stats();
+    last_identify = run_identify;
     last_scheme = run_scheme;
     last_setpoint_deg = run_setpoint_deg;
-    last_telemetry = loop->telemetry_path().string();
+    last_telemetry = l->telemetry_path().string();
     last_fault.clear();
-    if (loop->last_fault()) {
-      last_fault = describe(loop->last_fault()->info);
-      if (!loop->last_fault()->detail.empty())
-        last_fault += " (" + loop->last_fault()->detail + ")";
+    last_model.clear();
+    if (l->last_fault()) {
+      last_fault = describe(l->last_fault()->info);
+      if (!l->last_fault()->detail.empty()) last_fault += " (" + l->last_fault()->detail + ")";
     }
     faulted = exit == LoopExit::kFault || exit == LoopExit::kInternalError;
+    if (ident && ident->complete()) {
+      last_fault = estimate_and_write();
+      if (last_fault.empty()) last_model = run_model;
+    }
     loop.reset();
+    ident.reset();
     scheme.reset();
     const hal::IoStatus s = daq->make_safe();
     if (s != hal::IoStatus::kOk) spdlog::error("writing 0 V failed: {}", hal::to_string(s));
+    const std::string name = run_name(last_identify, last_scheme);
     if (faulted) {
-      spdlog::error("run {} ended by {}: outputs at 0 V{}", mpc::to_string(last_scheme),
-                    to_string(exit), last_fault.empty() ? "" : "; " + last_fault);
+      spdlog::error("run {} ended by {}: outputs at 0 V{}", name, to_string(exit),
+                    last_fault.empty() ? "" : "; " + last_fault);
     } else {
-      spdlog::info("run {} ended: {}, {} cycles, {} overruns", mpc::to_string(last_scheme),
-                   to_string(exit), last_stats->cycles, last_stats->overruns);
+      spdlog::info("run {} ended: {}, {} cycles, {} overruns", name, to_string(exit),
+                   last_stats->cycles, last_stats->overruns);
     }
-    notify(std::string("STATUS=") + (faulted ? "fault" : "idle") + ", last run " +
-           std::string(mpc::to_string(last_scheme)) + " " + std::string(to_string(exit)));
+    notify(std::string("STATUS=") + (faulted ? "fault" : "idle") + ", last run " + name + " " +
+           std::string(to_string(exit)));
   }
 
   [[nodiscard]] std::string_view state_name() const noexcept {
-    if (loop) return "running";
+    if (run_active()) return "running";
     return faulted ? "fault" : "idle";
   }
 
@@ -401,9 +482,9 @@ struct Server::Impl {
     j.begin_object();
     j.key("state").value(state_name());
     j.key("backend").value(cfg.daq.backend);
-    if (loop) {
-      const LiveStatus s = loop->live_status();
-      j.key("scheme").value(mpc::to_string(run_scheme));
+    if (const RtLoop* l = active()) {
+      const LiveStatus s = l->live_status();
+      j.key("scheme").value(run_name(run_identify, run_scheme));
       j.key("setpoint_deg").value(run_setpoint_deg);
       j.key("duration_s").value(run_duration_s);
       j.key("live").begin_object();
@@ -426,10 +507,11 @@ struct Server::Impl {
     }
     if (last_stats) {
       j.key("last_run").begin_object();
-      j.key("scheme").value(mpc::to_string(last_scheme));
+      j.key("scheme").value(run_name(last_identify, last_scheme));
       j.key("setpoint_deg").value(last_setpoint_deg);
       write_loop_json(j, *last_stats);
       if (!last_telemetry.empty()) j.key("telemetry").value(last_telemetry);
+      if (!last_model.empty()) j.key("model").value(last_model);
       j.end_object();
     }
     j.key("last_fault");
@@ -444,24 +526,31 @@ struct Server::Impl {
 
   std::string status_text() const {
     std::string t = "ok " + std::string(state_name()) + " (" + cfg.daq.backend + ")";
-    if (loop) {
-      const LiveStatus s = loop->live_status();
-      char buf[160];
-      std::snprintf(buf, sizeof buf, ": %s to %g deg, t %.2f s, theta %.2f deg, overruns %llu",
-                    std::string(mpc::to_string(run_scheme)).c_str(), run_setpoint_deg, s.t_s,
-                    theta_deg(s.y[0]), static_cast<unsigned long long>(s.overruns));
+    if (const RtLoop* l = active()) {
+      const LiveStatus s = l->live_status();
+      char buf[200];
+      if (run_identify) {
+        std::snprintf(
+            buf, sizeof buf, ": identify, t %.2f of %.0f s, theta %.2f deg, overruns %llu", s.t_s,
+            run_duration_s, theta_deg(s.y[0]), static_cast<unsigned long long>(s.overruns));
+      } else {
+        std::snprintf(buf, sizeof buf, ": %s to %g deg, t %.2f s, theta %.2f deg, overruns %llu",
+                      std::string(mpc::to_string(run_scheme)).c_str(), run_setpoint_deg, s.t_s,
+                      theta_deg(s.y[0]), static_cast<unsigned long long>(s.overruns));
+      }
       t += buf;
     }
     if (last_stats) {
       char buf[200];
       std::snprintf(
           buf, sizeof buf, "; last run %s: %llu cycles, %llu overruns, wake p99 %.1f us, exit %s",
-          std::string(mpc::to_string(last_scheme)).c_str(),
+          run_name(last_identify, last_scheme).c_str(),
           static_cast<unsigned long long>(last_stats->cycles),
           static_cast<unsigned long long>(last_stats->overruns), last_stats->wake_latency_us.p99,
           std::string(to_string(last_stats->exit)).c_str());
       t += buf;
     }
+    if (!last_model.empty()) t += "; model " + last_model;
     if (!last_fault.empty()) t += "; fault " + last_fault;
     return t;
   }
@@ -474,10 +563,10 @@ struct Server::Impl {
       case Request::Kind::kRun:
         return start_run(req);
       case Request::Kind::kIdentify:
-        return "error identify not available in serve yet";
+        return start_identify();
       case Request::Kind::kStop:
-        if (!loop) return "ok idle";
-        loop->request_stop();
+        if (!run_active()) return "ok idle";
+        active()->request_stop();
         return "ok stopping";
       case Request::Kind::kStatus:
         return req.text ? status_text() : status_json();
@@ -622,8 +711,9 @@ struct Server::Impl {
       }
       if (wd_interval.count() > 0 && after >= next_ping) {
         next_ping = after + wd_interval;
-        const bool active = loop != nullptr && loop->running();
-        if (watchdog.should_ping(active, active ? loop->heartbeat() : 0)) notify("WATCHDOG=1");
+        const RtLoop* l = active();
+        const bool running = l != nullptr && l->running();
+        if (watchdog.should_ping(running, running ? l->heartbeat() : 0)) notify("WATCHDOG=1");
       }
     }
     notify("STOPPING=1\nSTATUS=stopping");
@@ -646,12 +736,17 @@ struct Server::Impl {
   // The scheme outlives the loop that references it (members die in reverse order).
   std::unique_ptr<mpc::Scheme> scheme;
   std::unique_ptr<RtLoop> loop;
+  std::unique_ptr<IdentificationRun> ident;  // the other kind of run (never both at once)
+  bool run_identify = false;                 // the active run is ident, not loop
+  std::string run_model;                     // where ident's model file goes
   mpc::SchemeKind run_scheme = mpc::SchemeKind::kMP;
   double run_setpoint_deg = 0.0;
   double run_duration_s = 0.0;
   unsigned run_counter = 0;
 
   std::optional<LoopStats> last_stats;
+  bool last_identify = false;
+  std::string last_model;  // model file the last identification wrote
   mpc::SchemeKind last_scheme = mpc::SchemeKind::kMP;
   double last_setpoint_deg = 0.0;
   std::string last_telemetry;

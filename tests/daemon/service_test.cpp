@@ -19,6 +19,8 @@
 #include <variant>
 
 #include "flexctl/config/config.hpp"
+#include "flexctl/daemon/setup.hpp"
+#include "flexctl/hal/beam_model.hpp"
 
 namespace flexctl::daemon {
 namespace {
@@ -292,7 +294,38 @@ TEST(Server, RunStatusStopAndRefusedSecondRun) {
   EXPECT_TRUE(contains(after, "telemetry.csv")) << after;
   EXPECT_TRUE(contains(c.ask("status text"), "last run MP:"));
 
-  EXPECT_EQ(c.ask("identify"), "error identify not available in serve yet");
+  // identify is a run like the others: started, refused while active, stopped.
+  EXPECT_TRUE(contains(c.ask("identify"), "ok identifying")) << "identify";
+  EXPECT_TRUE(contains(c.ask("run NC"), "error a run is active (identify)"));
+  EXPECT_EQ(c.ask("stop"), "ok stopping");
+  ASSERT_TRUE(eventually([&] { return contains(c.ask("status"), "\"state\":\"idle\""); }));
+  EXPECT_FALSE(contains(c.ask("status"), "\"model\":"));  // stopped: no model
+}
+
+TEST(Server, IdentifyWritesAModelFileIntoTheRunDirectory) {
+  TempDir dir;
+  ServiceOptions opt = test_options(dir);
+  opt.mode = LoopMode::kStepped;  // the whole plan (~390 s) in a fraction of a second
+  RunningServer server(sim_config(), opt);
+  Conn c(opt.socket_path);
+  const std::string started = c.ask("identify");
+  ASSERT_TRUE(contains(started, "ok identifying")) << started;
+  std::string after;
+  ASSERT_TRUE(eventually([&] {
+    after = c.ask("status");
+    return contains(after, "\"state\":\"idle\"");
+  }));
+  EXPECT_TRUE(contains(after, "\"last_run\":{\"scheme\":\"identify\"")) << after;
+  EXPECT_TRUE(contains(after, "\"exit\":\"duration_elapsed\"")) << after;
+  EXPECT_TRUE(contains(after, "\"last_fault\":null")) << after;
+  const std::size_t k = after.find("\"model\":\"");
+  ASSERT_NE(k, std::string::npos) << after;
+  const std::size_t begin = k + 9;
+  const std::string model = after.substr(begin, after.find('"', begin) - begin);
+  EXPECT_TRUE(std::filesystem::is_regular_file(model)) << model;
+  const config::Config cfg = sim_config();
+  const hal::BeamModel plant(cfg.plant);
+  EXPECT_NO_THROW((void)step_models_for(cfg, plant, model));
 }
 
 TEST(Server, RunEndsByDurationAndRefusesBadSetpoints) {
@@ -340,9 +373,9 @@ TEST(Server, GarbageIsAnsweredAndTheServerKeepsServing) {
     // Still usable after all of it.
     EXPECT_TRUE(contains(c.ask("status"), "\"state\":\"idle\""));
     // Several requests in one write: one answer each, in order.
-    c.send("stop\nidentify\n");
+    c.send("stop\nstatus text\n");
     EXPECT_EQ(c.line(), "ok idle");
-    EXPECT_EQ(c.line(), "error identify not available in serve yet");
+    EXPECT_EQ(c.line(), "ok idle (sim)");
   }
   // A client that sends half a line and stalls is dropped; others are served meanwhile.
   Conn stalled(opt.socket_path);

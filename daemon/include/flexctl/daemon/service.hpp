@@ -7,7 +7,9 @@
 /// Protocol: one request per line (`\n`, at most kMaxRequestBytes bytes before it, printable
 /// ASCII words separated by blanks), one answer line per request:
 ///   `run <NC|MC|PC|MP|MIMO> [setpoint_deg] [duration_s]` -> `ok running <scheme> ...`
-///   `identify`                                             -> `error identify not available ...`
+///   `identify`                                             -> `ok identifying ...` (the plan of
+///                                                             `identification.*`; the model file
+///                                                             goes to the run's directory)
 ///   `stop`                                                 -> `ok stopping` | `ok idle`
 ///   `status`                                               -> one JSON object
 ///   `status text`                                          -> `ok <state> ...` (for people)
