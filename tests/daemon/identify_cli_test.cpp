@@ -5,6 +5,7 @@
 
 #include <gtest/gtest.h>
 #include <sys/wait.h>
+#include <unistd.h>
 
 #include <cstdio>
 #include <cstdlib>
@@ -50,13 +51,16 @@ bool contains(const std::string& s, const std::string& what) {
 
 class IdentifyCli : public ::testing::Test {
  protected:
-  /// One identification on the sim for the whole suite (the plan is ~390 s of stepped time).
+  /// One identification on the sim per test process (ctest runs each test in a process of its
+  /// own, in parallel: hence a directory per process). The plan is ~390 s of stepped time.
   static void SetUpTestSuite() {
-    dir_ = fs::path(::testing::TempDir()) / "flexctl_identify_cli_test";
+    dir_ = fs::path(::testing::TempDir()) /
+           ("flexctl_identify_cli_test." + std::to_string(::getpid()));
     fs::remove_all(dir_);
     fs::create_directories(dir_);
     identify_ = flexctl("identify --backend sim --out " + model().string());
   }
+  static void TearDownTestSuite() { fs::remove_all(dir_); }
   static fs::path model() { return dir_ / "model.yaml"; }
   /// A copy of the identified file with `edit` applied to its text.
   static fs::path edited(const std::string& name, std::string (*edit)(std::string)) {
