@@ -8,11 +8,14 @@
 
 #include <cmath>
 #include <cstdint>
+#include <filesystem>
 #include <numbers>
 #include <optional>
+#include <string>
 #include <vector>
 
 #include "flexctl/config/config.hpp"
+#include "flexctl/config/model_file.hpp"
 #include "flexctl/daemon/setup.hpp"
 #include "flexctl/daemon/supervisor.hpp"
 #include "flexctl/hal/beam_model.hpp"
@@ -241,6 +244,44 @@ TEST_F(IdentifyLoop, AModelLongerThanTheHoldIsRefusedNamingBothKeys) {
     EXPECT_NE(m.find("controller.model_length_s"), std::string::npos) << m;
     EXPECT_NE(m.find("identification.hold_s"), std::string::npos) << m;
   }
+}
+
+TEST_F(IdentifyLoop, StepModelsForIsTheExactModelWithoutAFileAndChecksAFilesStructure) {
+  const int nm = model_length_samples(cfg_);
+  const mpc::PlantStepModels exact = exact_step_models(*plant_, period_s(cfg_), nm);
+  const mpc::PlantStepModels none = step_models_for(cfg_, *plant_, "");
+  for (std::size_t cv = 0; cv < 2; ++cv) {
+    for (std::size_t mv = 0; mv < 2; ++mv) {
+      EXPECT_EQ(none.pair[cv][mv].coefficients(), exact.pair[cv][mv].coefficients());
+      EXPECT_EQ(none.pair[cv][mv].integrating(), exact.pair[cv][mv].integrating());
+    }
+  }
+
+  // A valid file (checksum and all) whose theta <- v_m does not integrate: the DMC would hold
+  // the angle's prediction flat beyond Nm, so it is refused, naming the file and the pair.
+  mpc::PlantStepModels flat = exact;
+  flat.pair[0][0] = mpc::StepModel(exact.pair[0][0].coefficients(), false);
+  const std::string file =
+      (std::filesystem::path(::testing::TempDir()) / "identify_test_flat_theta.yaml").string();
+  config::write_model_file(file, flat, config::ModelMetadata{});
+  try {
+    (void)step_models_for(cfg_, *plant_, file);
+    FAIL() << "accepted a self-regulating theta <- v_m";
+  } catch (const std::invalid_argument& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find(file), std::string::npos) << m;
+    EXPECT_NE(m.find("theta_motor is self-regulating"), std::string::npos) << m;
+  }
+
+  // The exact models through a file come back bit for bit (the writer keeps every digit).
+  config::write_model_file(file, exact, config::ModelMetadata{});
+  const mpc::PlantStepModels back = step_models_for(cfg_, *plant_, file);
+  for (std::size_t cv = 0; cv < 2; ++cv) {
+    for (std::size_t mv = 0; mv < 2; ++mv) {
+      EXPECT_EQ(back.pair[cv][mv].coefficients(), exact.pair[cv][mv].coefficients());
+    }
+  }
+  std::filesystem::remove(file);
 }
 
 }  // namespace
