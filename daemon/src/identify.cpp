@@ -72,8 +72,7 @@ PlanLaw::PlanLaw(const identification::StepTestPlan& plan, identification::Recor
   }
   if (!(std::isfinite(k_theta_) && k_theta_ > 0.0)) {
     throw std::invalid_argument(
-        "plant.potentiometer.gain_v_per_rad must be > 0 for the travel "
-        "limit");
+        "plant.potentiometer.gain_v_per_rad must be > 0 for the travel limit");
   }
 }
 
