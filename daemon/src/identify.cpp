@@ -131,8 +131,10 @@ identification::StepTestPlan make_plan(const config::Config& cfg) {
   }
 }
 
-RunOptions with_cycles(RunOptions o, std::int64_t samples) {
-  o.cycles = static_cast<std::uint64_t>(samples);
+/// The plan's samples plus the loop's stop sample, which disarms and writes 0 V (the plan has
+/// already ended at 0 V, so nothing the estimation needs is lost).
+RunOptions with_cycles(RunOptions o, std::int64_t plan_samples) {
+  o.cycles = static_cast<std::uint64_t>(plan_samples) + 1;
   return o;
 }
 

@@ -108,7 +108,8 @@ TEST_F(IdentifyLoop, ThePlanPlayedByTheLoopIdentifiesTheExactStepResponses) {
   ASSERT_EQ(run.wait(), LoopExit::kDurationElapsed);
   ASSERT_TRUE(run.complete());
   EXPECT_EQ(run.recording().size(), run.plan().length());
-  EXPECT_EQ(run.loop().stats().cycles, static_cast<std::uint64_t>(run.plan().length()));
+  // Every sample of the plan, then the loop's stop sample at 0 V.
+  EXPECT_EQ(run.loop().stats().cycles, static_cast<std::uint64_t>(run.plan().length()) + 1);
 
   // The recording holds the outputs applied in the sample they were played: the plan's table
   // through the DAC (16 bits over +-10 V at 2.4 V/V and 20 V/V: within one code of the table).

@@ -78,7 +78,8 @@ class PlanLaw final : public CycleLaw {
 class IdentificationRun {
  public:
   /// `options` are the loop's (mode, sensors, sim, signals...); its `cycles` is set to the plan
-  /// length. No telemetry or fault report file without `out_dir`.
+  /// length plus the loop's 0 V stop sample. No telemetry or fault report file without
+  /// `out_dir`.
   /// @throws std::invalid_argument naming the `identification.*` or `controller.*` key on a bad
   /// plan, std::runtime_error when the output files cannot be created.
   IdentificationRun(const config::Config& cfg, hal::Daq& daq, RunOptions options,
