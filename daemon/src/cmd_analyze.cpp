@@ -49,15 +49,15 @@ void print_mode(const char* what, const std::optional<mpc::VibrationMode>& m) {
 int cmd_analyze(const config::Config& cfg, const AnalyzeOptions& opt) {
   const mpc::SchemeKind kind = mpc::parse_scheme(opt.scheme);
   const hal::BeamModel plant(cfg.plant);
-  const mpc::PlantStepModels models =
-      exact_step_models(plant, period_s(cfg), model_length_samples(cfg));
-  const mpc::AnalysisResult r = analyze_tuning(cfg, plant, kind, models);
+  const bool identified = !opt.model_path.empty();
+  const mpc::PlantStepModels models = step_models_for(cfg, plant, opt.model_path);
+  const mpc::AnalysisResult r = analyze_tuning(cfg, plant, kind, models, identified);
   const char* configured = correction_name(cfg.controller.correction);
 
   if (opt.json) {
     JsonWriter j;
     j.begin_object().key("scheme").value(mpc::to_string(kind));
-    j.key("model").value("exact");
+    j.key("model").value(identified ? opt.model_path : std::string("exact"));
     j.key("stable").value(r.stable).key("spectral_radius").value(r.spectral_radius);
     j.key("exact_models").value(r.exact_models);
     j.key("correction_modelled").value("bias").key("correction_configured").value(configured);
@@ -82,7 +82,7 @@ int cmd_analyze(const config::Config& cfg, const AnalyzeOptions& opt) {
 
   std::printf("flexctl analyze: preset %s, scheme %s, Ts %g ms, %s step models\n",
               cfg.preset.c_str(), std::string(mpc::to_string(kind)).c_str(), cfg.loop.period_ms,
-              "exact ZOH");
+              identified ? opt.model_path.c_str() : "exact ZOH");
   std::printf("%-28s %s (spectral radius %.6f%s)\n", "closed loop",
               r.stable ? "stable" : "UNSTABLE", r.spectral_radius,
               r.exact_models ? ", nominal poles of the exact models" : "");
@@ -97,6 +97,12 @@ int cmd_analyze(const config::Config& cfg, const AnalyzeOptions& opt) {
   for (std::size_t i = 0; i < shown; ++i) {
     const auto& p = listed[i];
     std::printf("  %+.6f %+.6fi  |p| %.6f\n", p.real(), p.imag(), std::abs(p));
+  }
+  if (identified) {
+    std::printf(
+        "note: with identified models the loop is that of their realisation, whose noise-fitted "
+        "modes near Nyquist can sit on the unit circle where the FIR controller has none; "
+        "confirm with flexctl simulate --model\n");
   }
   if (cfg.controller.correction != mpc::Correction::kBias) {
     std::printf(

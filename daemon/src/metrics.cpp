@@ -32,7 +32,8 @@ Biquad butterworth_lowpass(double fs_hz, double fc_hz) {
   const double k = std::tan(std::numbers::pi * fc_hz / fs_hz);  // prewarped
   const double norm = 1.0 / (1.0 + std::numbers::sqrt2 * k + k * k);
   const double b0 = k * k * norm;
-  return {b0, 2.0 * b0, b0, 2.0 * (k * k - 1.0) * norm, (1.0 - std::numbers::sqrt2 * k + k * k) * norm};
+  return {b0, 2.0 * b0, b0, 2.0 * (k * k - 1.0) * norm,
+          (1.0 - std::numbers::sqrt2 * k + k * k) * norm};
 }
 
 /// Direct form II transposed, starting in the steady state of a constant input x[0] (unity DC

@@ -59,3 +59,15 @@ add_test(NAME daemon_run_hil_60s
   COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/run_e2e.py $<TARGET_FILE:flexctl>
     hil_60s)
 set_tests_properties(daemon_run_hil_60s PROPERTIES LABELS "e2e;hil" TIMEOUT 300)
+
+# flexctl identify through the loop; the malloc interposer counts its per-sample path.
+flexctl_add_test(daemon_identify_test
+  SOURCES identify_test.cpp ${PROJECT_SOURCE_DIR}/tests/support/alloc_counter.cpp
+  LIBS flexctl::daemon
+  LABELS unit)
+
+# The model file's round trip through the flexctl binary (FLEXCTL_BINARY).
+flexctl_add_test(daemon_identify_cli_test
+  SOURCES identify_cli_test.cpp
+  LIBS flexctl::daemon
+  LABELS integration)

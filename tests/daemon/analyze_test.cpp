@@ -9,6 +9,8 @@
 
 #include <array>
 #include <cstdio>
+#include <cstdlib>
+#include <filesystem>
 #include <string>
 
 #include "flexctl/config/config.hpp"
@@ -119,6 +121,21 @@ TEST(StabilityGate, AnalyzeJsonReportsTheVerdictAndTheDominantVibration) {
   EXPECT_NE(good.out.find("\"stable\":true"), std::string::npos) << good.out;
   EXPECT_NE(good.out.find("\"vibration\":{\"freq_hz\":"), std::string::npos) << good.out;
   EXPECT_NE(good.out.find("\"poles\":[{\"re\":"), std::string::npos) << good.out;
+}
+
+// `simulate --out` writes the paper-style figures (Figs. 6-13) through tools/plot_simulation.py;
+// the CSVs carry '#' comment lines before the header, which the script must skip.
+TEST(SimulateCli, OutWritesTelemetryAndTheFigures) {
+  char tmpl[] = "/tmp/flexctl-simulate-out-XXXXXX";
+  ASSERT_NE(mkdtemp(tmpl), nullptr);
+  const std::string dir = tmpl;
+  const Result r = run("simulate --scheme all --duration 2 --out " + dir);
+  EXPECT_EQ(r.code, 0) << r.out;
+  for (const char* f :
+       {"telemetry_NC.csv", "trace_MP.csv", "fig_MP.png", "fig_MC.png", "fig_tip_all.png"}) {
+    EXPECT_TRUE(std::filesystem::is_regular_file(dir + "/" + f)) << f << "\n" << r.out;
+  }
+  std::filesystem::remove_all(dir);
 }
 
 }  // namespace

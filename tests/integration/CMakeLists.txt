@@ -9,3 +9,9 @@ flexctl_add_test(paper_golden_test
   SOURCES paper_golden_test.cpp
   LIBS flexctl::mpc flexctl::hal flexctl::config
   LABELS integration)
+
+# Closed loop on the identified lab-rig model against the exact one.
+flexctl_add_test(integration_identified_control_test
+  SOURCES identified_control_test.cpp
+  LIBS flexctl::daemon
+  LABELS integration)

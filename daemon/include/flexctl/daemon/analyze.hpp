@@ -31,7 +31,8 @@ class UnstableTuningError : public std::invalid_argument {
 
 /// Refuses to arm an unstable tuning: runs analyze_tuning and throws UnstableTuningError with
 /// the spectral radius and the settings to look at when the loop is predicted unstable; logs
-/// a warning instead when `force`. Not real-time safe.
+/// a warning instead when `force`, and always with identified models, whose realisation is only
+/// an approximation of the FIR controller (see analyze.cpp). Not real-time safe.
 void check_stability(const config::Config& cfg, const hal::BeamModel& plant, mpc::SchemeKind kind,
                      const mpc::PlantStepModels& models, bool force,
                      bool identified_models = false);

@@ -24,13 +24,13 @@ struct TruthTrace {
 
 /// Table 4 metrics; empty optionals are JSON null.
 struct RunMetrics {
-  double tip_max_14_15_mm = 0.0;                     ///< max |w(L)| over [14 s, 15 s] [mm]
-  std::optional<double> tip_max_after_rotation_mm;   ///< max |w(L)| over [t98, 15 s] [mm]
-  std::optional<double> damping_ratio_pct;           ///< log-decrement damping [%]
-  double theta_final_deg = 0.0;                      ///< mean theta over the last second [deg]
-  std::optional<double> rotation_time_s;             ///< t98 [s]
-  double motor_v_peak = 0.0;                         ///< max |v_m| over the run [V]
-  double pzt_v_peak = 0.0;                           ///< max |v_p| over the run [V]
+  double tip_max_14_15_mm = 0.0;                    ///< max |w(L)| over [14 s, 15 s] [mm]
+  std::optional<double> tip_max_after_rotation_mm;  ///< max |w(L)| over [t98, 15 s] [mm]
+  std::optional<double> damping_ratio_pct;          ///< log-decrement damping [%]
+  double theta_final_deg = 0.0;                     ///< mean theta over the last second [deg]
+  std::optional<double> rotation_time_s;            ///< t98 [s]
+  double motor_v_peak = 0.0;                        ///< max |v_m| over the run [V]
+  double pzt_v_peak = 0.0;                          ///< max |v_p| over the run [V]
 };
 
 /// Metrics of one run toward a joint-angle setpoint [deg].
