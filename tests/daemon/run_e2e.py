@@ -313,8 +313,12 @@ def case_safe_outputs(flexctl, out_dir):
 
 def case_hil_60s(flexctl, out_dir):
     seconds = 60
+    # This case is about the telemetry (no gap, no drop, the final 0 V row), not latency: a
+    # shared CI machine can starve the loop for several periods in a row, which must not turn
+    # into an overrun-burst fault here (the slow_read case tests that fault).
     rc, out, err = run(flexctl, ["run", "--backend", "sim", "--scheme", "MP", "--duration",
-                                 str(seconds), "--json", "--out", out_dir])
+                                 str(seconds), "--json", "--out", out_dir,
+                                 "--set", "loop.overrun_burst=1000000"])
     loop = parse_json(out, err)["loop"]
     check_no_fault_report(out_dir, loop, rc, err, "duration_elapsed")
     tel = Telemetry(os.path.join(out_dir, "telemetry.csv"))
