@@ -135,6 +135,8 @@ int cmd_simulate(const config::Config& cfg, const SimulateOptions& opt) {
   const double ts = period_s(cfg);
   const mpc::PlantStepModels models = exact_step_models(plant, ts, model_length_samples(cfg));
 
+  // NC, MC, PC and MP realise the same theta <- v_m models for their observers: one ERA.
+  mpc::RealizationCache realizations;
   const bool tty = isatty(STDERR_FILENO) == 1;
   std::vector<SimulationResult> results;
   bool any_fault = false;
@@ -151,7 +153,7 @@ int cmd_simulate(const config::Config& cfg, const SimulateOptions& opt) {
     const std::filesystem::path dir(opt.out_dir);
     const std::string csv =
         opt.out_dir.empty() ? std::string() : (dir / ("telemetry_" + name + ".csv")).string();
-    SimulationResult r = simulate(cfg, plant, models, kind, opt.duration_s, progress, csv);
+    SimulationResult r = simulate(cfg, plant, models, kind, opt.duration_s, progress, csv, &realizations);
     any_fault = any_fault || r.faulted;
     if (r.faulted) spdlog::error("{}: fault {}; outputs were set to 0 V", name, r.fault);
     if (!opt.out_dir.empty()) write_trace_csv((dir / ("trace_" + name + ".csv")).string(), r);

@@ -64,10 +64,12 @@ mpc::RigLimits rig_limits(const config::Config& cfg) noexcept {
 }
 
 std::unique_ptr<mpc::Scheme> build_scheme(const config::Config& cfg, mpc::SchemeKind kind,
-                                          const mpc::PlantStepModels& models) {
+                                          const mpc::PlantStepModels& models,
+                                          mpc::RealizationCache* realizations) {
   mpc::ControllerParams params = cfg.controller;
   params.scheme = kind;
   mpc::ObserverSetup observer;
+  observer.realizations = realizations;
   const hal::AnalogChannel& pot = cfg.daq.theta_in;
   observer.adc_lsb_v =
       cfg.daq.ideal ? 0.0 : (pot.max_v - pot.min_v) / std::ldexp(1.0, cfg.daq.resolution_bits);

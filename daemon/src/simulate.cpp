@@ -22,13 +22,14 @@ constexpr double kRadToDeg = 180.0 / std::numbers::pi;
 SimulationResult simulate(const config::Config& cfg, const hal::BeamModel& plant,
                           const mpc::PlantStepModels& models, mpc::SchemeKind kind,
                           double duration_s, const ProgressFn& progress,
-                          const std::string& telemetry_csv) {
+                          const std::string& telemetry_csv,
+                          mpc::RealizationCache* realizations) {
   if (!(duration_s > 0.0) || !std::isfinite(duration_s)) {
     throw std::invalid_argument("duration must be a positive number of seconds, got " +
                                 std::to_string(duration_s));
   }
   const double ts = period_s(cfg);
-  std::unique_ptr<mpc::Scheme> scheme = build_scheme(cfg, kind, models);
+  std::unique_ptr<mpc::Scheme> scheme = build_scheme(cfg, kind, models, realizations);
   hal::SimDaq daq(plant, cfg.amplifiers, cfg.daq, cfg.sim, ts);
   const auto n_samples = static_cast<std::uint64_t>(std::llround(duration_s / ts));
 

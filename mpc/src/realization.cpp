@@ -233,6 +233,45 @@ Realization realize(const DmcModel& model, double ts_s, const RealizationOptions
   return realize(models, ts_s, options);
 }
 
+namespace {
+
+bool same_options(const RealizationOptions& a, const RealizationOptions& b) noexcept {
+  return a.relative_threshold == b.relative_threshold && a.max_order == b.max_order &&
+         a.hankel_blocks == b.hankel_blocks && a.slope_threshold == b.slope_threshold &&
+         a.refine == b.refine;
+}
+
+bool same_models(const std::vector<std::vector<StepModel>>& a,
+                 const std::vector<std::vector<StepModel>>& b) noexcept {
+  if (a.size() != b.size()) return false;
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    if (a[i].size() != b[i].size()) return false;
+    for (std::size_t j = 0; j < a[i].size(); ++j) {
+      // Exact comparison on purpose: a hit must return what realize() would compute.
+      if (a[i][j].integrating() != b[i][j].integrating() ||
+          a[i][j].coefficients().size() != b[i][j].coefficients().size() ||
+          a[i][j].coefficients() != b[i][j].coefficients()) {
+        return false;
+      }
+    }
+  }
+  return true;
+}
+
+}  // namespace
+
+Realization RealizationCache::get(const std::vector<std::vector<StepModel>>& models, double ts_s,
+                                  const RealizationOptions& options) {
+  for (const Entry& e : entries_) {
+    if (e.ts_s == ts_s && same_options(e.options, options) && same_models(e.models, models)) {
+      return e.result;
+    }
+  }
+  Realization r = realize(models, ts_s, options);
+  entries_.push_back(Entry{models, ts_s, options, r});
+  return r;
+}
+
 Eigen::VectorXd step_response(const Realization& r, int cv, int mv, Eigen::Index n) {
   if (cv < 0 || cv >= r.n_cv() || mv < 0 || mv >= r.n_mv() || n < 0) {
     std::ostringstream os;

@@ -311,7 +311,11 @@ std::unique_ptr<Scheme> make_scheme(const ControllerParams& params, const PlantS
       op.input_noise_v = params.observer.input_noise_v;
       op.sensor_noise_v = {params.observer.sensor_noise_v};
       op.adc_lsb_v = observer.adc_lsb_v;
-      const Realization r = realize({l.model->cv(theta_cv).models}, ts_s, observer.realization);
+      const std::vector<std::vector<StepModel>> theta_models{l.model->cv(theta_cv).models};
+      const Realization r =
+          observer.realizations != nullptr
+              ? observer.realizations->get(theta_models, ts_s, observer.realization)
+              : realize(theta_models, ts_s, observer.realization);
       l.observer =
           std::make_unique<DisturbanceObserver>(r, l.model->cv(theta_cv).prediction_horizon, op);
       l.controller = std::make_unique<DmcController>(*l.model, *l.observer, std::move(observed));

@@ -244,6 +244,33 @@ TEST_F(BeamRealizationTest, OrderCapAndDmcModelOverload) {
   EXPECT_EQ(from_dm.fit.worst_relative_error, direct.fit.worst_relative_error);
 }
 
+TEST_F(BeamRealizationTest, CacheHitIsBitIdenticalAndMissesOnAnyDifference) {
+  RealizationCache cache;
+  const Realization direct = realize({{pair(0, 0)}}, kTs);
+  const Realization first = cache.get({{pair(0, 0)}}, kTs);
+  const Realization again = cache.get({{pair(0, 0)}}, kTs);
+  EXPECT_EQ(cache.computed(), 1);
+  // Exact equality: the cache stands in for a repeated realize() in a setup whose results are
+  // diffed bit for bit (flexctl simulate --scheme all).
+  for (const Realization* r : {&first, &again}) {
+    EXPECT_EQ(r->A, direct.A);
+    EXPECT_EQ(r->B, direct.B);
+    EXPECT_EQ(r->C, direct.C);
+    EXPECT_EQ(r->integrator_states, direct.integrator_states);
+    EXPECT_EQ(r->hankel_singular_values, direct.hankel_singular_values);
+  }
+  // Different models, options or Ts each realise anew.
+  static_cast<void>(cache.get({{pair(0, 0), pair(0, 1)}}, kTs));
+  RealizationOptions o;
+  o.max_order = 4;
+  EXPECT_EQ(cache.get({{pair(0, 0)}}, kTs, o).era_order(), 4);
+  static_cast<void>(cache.get({{pair(0, 0)}}, 2 * kTs));
+  Eigen::VectorXd bumped = pair(0, 0).coefficients();
+  bumped(kNm - 1) = std::nextafter(bumped(kNm - 1), 1e300);
+  static_cast<void>(cache.get({{StepModel(bumped, true)}}, kTs));
+  EXPECT_EQ(cache.computed(), 5);
+}
+
 TEST(RealizationTest, StepModelRoundTrip) {
   std::mt19937 rng{3};
   const Lti s = random_stable(rng, 2, 1, 1, 1);

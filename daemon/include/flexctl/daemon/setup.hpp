@@ -34,11 +34,12 @@ namespace flexctl::daemon {
 [[nodiscard]] mpc::RigLimits rig_limits(const config::Config& cfg) noexcept;
 
 /// The configured scheme (kind overrides controller.scheme) on the given step models, with the
-/// rig's limits when controller.constraints.enabled.
+/// rig's limits when controller.constraints.enabled. A non-null `realizations` shares the
+/// observer's realisations with the other schemes built through it (same result, one ERA).
 /// @throws std::invalid_argument naming the setting at fault.
-[[nodiscard]] std::unique_ptr<mpc::Scheme> build_scheme(const config::Config& cfg,
-                                                        mpc::SchemeKind kind,
-                                                        const mpc::PlantStepModels& models);
+[[nodiscard]] std::unique_ptr<mpc::Scheme> build_scheme(
+    const config::Config& cfg, mpc::SchemeKind kind, const mpc::PlantStepModels& models,
+    mpc::RealizationCache* realizations = nullptr);
 
 /// The configured DAQ backend (`daq.backend`: sim or comedi; never chosen silently). The sim
 /// backend needs the plant; `real_time` makes its slow-read faults really sleep.

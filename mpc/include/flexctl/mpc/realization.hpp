@@ -87,6 +87,30 @@ struct Realization {
 [[nodiscard]] Realization realize(const DmcModel& model, double ts_s,
                                   const RealizationOptions& options = {});
 
+/// Memo of `realize` for setups that realise the same step models more than once: every
+/// motor-driving controller of NC, MC, PC and MP realises the same theta <- v_m model, and one
+/// ERA costs a Hankel SVD (150 x 150 per CV and MV block). A hit returns a copy of the stored
+/// result, bit for bit what `realize` would return again (the inputs compare equal exactly).
+/// Lifecycle: one per setup pass (e.g. one `flexctl simulate`); not thread-safe, not real-time.
+class RealizationCache {
+ public:
+  /// `realize(models, ts_s, options)`, computed on the first call with equal arguments.
+  /// @throws what `realize` throws (nothing is stored then).
+  [[nodiscard]] Realization get(const std::vector<std::vector<StepModel>>& models, double ts_s,
+                                const RealizationOptions& options = {});
+  /// Calls that ran the ERA (the others were hits).
+  [[nodiscard]] int computed() const noexcept { return static_cast<int>(entries_.size()); }
+
+ private:
+  struct Entry {
+    std::vector<std::vector<StepModel>> models;
+    double ts_s = 0.0;
+    RealizationOptions options;
+    Realization result;
+  };
+  std::vector<Entry> entries_;
+};
+
 /// Unit-step response of CV i to MV j of a realisation from rest, k = 1..n: n entries.
 /// @throws std::invalid_argument on an index out of range or n < 0.
 [[nodiscard]] Eigen::VectorXd step_response(const Realization& r, int cv, int mv, Eigen::Index n);

@@ -98,6 +98,9 @@ struct SchemeController {
 struct ObserverSetup {
   RealizationOptions realization;
   double adc_lsb_v = kDefaultAdcLsbV;  ///< ADC step on the potentiometer input [V]
+  /// Shares the realisations between schemes built in one setup pass (null: realise every
+  /// time). Must outlive the `make_scheme` call only.
+  RealizationCache* realizations = nullptr;
 };
 
 /// What one actuator can reach, at the actuator [V]: its amplifier limit and the DAQ output
