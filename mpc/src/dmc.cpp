@@ -1,6 +1,7 @@
 #include "flexctl/mpc/dmc.hpp"
 
 #include <algorithm>
+#include <cmath>
 #include <stdexcept>
 #include <string>
 
@@ -23,6 +24,18 @@ DmcController::DmcController(const DmcModel& model, Correction correction)
       f_(Eigen::VectorXd::Zero(model.rows())) {
   if (correction == Correction::kObserver) {
     throw std::invalid_argument("the observer correction is built by the scheme, not here");
+  }
+  pdt_ak_ = Eigen::VectorXd::Zero(model.rows());
+  pdt_growth_ = Eigen::VectorXd::Zero(model.rows());
+  for (int i = 0; i < model.n_cv(); ++i) {
+    const CvSpec& cv = model.cv(i);
+    if (!(cv.pdt_alpha > 0.0)) continue;
+    for (int k = 1; k <= cv.prediction_horizon; ++k) {
+      const Eigen::Index row = model.row_offset(i) + k - 1;
+      pdt_ak_(row) = std::pow(cv.pdt_alpha, k);
+      const double x = -static_cast<double>(k) * std::log(cv.pdt_alpha);
+      pdt_growth_(row) = 1.0 + x;
+    }
   }
   for (int i = 0; i < model.n_cv(); ++i) {
     bool integ = false;
@@ -104,6 +117,20 @@ void DmcController::compute(const Eigen::Ref<const Eigen::VectorXd>& y,
   du.noalias() = model_->first_move_gain() * e_;
 }
 
+double DmcController::pdt(const CvSpec& cv, Eigen::Index row, double y,
+                         double y_sp) const noexcept {
+  // pdt_value() with alpha^k and 1 + x precomputed; the expressions keep its evaluation order.
+  if (cv.pdt_alpha <= 0.0) return y_sp;
+  const double ak = pdt_ak_(row);
+  switch (cv.pdt_shape) {
+    case PdtShape::kFirstOrder:
+      return ak * y + (1.0 - ak) * y_sp;
+    case PdtShape::kCriticallyDamped:
+      return y_sp + (y - y_sp) * pdt_growth_(row) * ak;
+  }
+  return y_sp;
+}
+
 void DmcController::compute_error(const Eigen::Ref<const Eigen::VectorXd>& y,
                                   const Eigen::Ref<const Eigen::VectorXd>& y_sp) noexcept {
   for (int i = 0; i < model_->n_cv(); ++i) {
@@ -117,7 +144,7 @@ void DmcController::compute_error(const Eigen::Ref<const Eigen::VectorXd>& y,
           o >= 0 ? predicted(i, k) + observer_->correction(o, k) - observer_->correction(o, 0)
                  : predicted(i, k) + static_cast<double>(k) * ramp_(i);
       f_(off + k - 1) = f;
-      e_(off + k - 1) = pdt_value(cv.pdt_shape, cv.pdt_alpha, k, y(i), y_sp(i)) - f;
+      e_(off + k - 1) = pdt(cv, off + k - 1, y(i), y_sp(i)) - f;
     }
   }
 }

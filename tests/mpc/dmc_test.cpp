@@ -300,6 +300,38 @@ TEST(PdtTest, CriticallyDampedStartsFlatAndNeverOvershoots) {
 /// DMC must settle every CV on its setpoint with finite moves. Finite-horizon DMC is not stable
 /// for every tuning, so the horizons are drawn where it is guaranteed in practice: P at least
 /// the 95 % settling time of the slowest pair (the paper's own rule), few moves.
+TEST(PdtTest, ControllerErrorUsesExactlyThePdtValueOfEveryLead) {
+  // The controller precomputes alpha^k; its trajectory must stay bit-identical to pdt_value.
+  std::mt19937 rng{11};
+  for (const PdtShape shape : {PdtShape::kFirstOrder, PdtShape::kCriticallyDamped}) {
+    std::vector<CvSpec> cvs;
+    const std::vector<std::vector<StepModel>> models = random_models(rng, 2, 1, 100);
+    for (int i = 0; i < 2; ++i) {
+      CvSpec cv;
+      cv.models = models[static_cast<std::size_t>(i)];
+      cv.prediction_horizon = i == 0 ? 30 : 12;
+      cv.pdt_alpha = i == 0 ? 0.996 : 0.0;
+      cv.pdt_shape = shape;
+      cvs.push_back(cv);
+    }
+    const DmcModel m(std::move(cvs), {MvSpec{3, 0.1}});
+    DmcController c(m);
+    const Eigen::Vector2d y(0.3, -0.02);
+    const Eigen::Vector2d y_sp(0.8, 0.0);
+    c.reset(y);
+    c.correct(y);
+    c.compute_error(y, y_sp);
+    for (int i = 0; i < 2; ++i) {
+      for (int k = 1; k <= m.cv(i).prediction_horizon; ++k) {
+        const Eigen::Index row = m.row_offset(i) + k - 1;
+        EXPECT_EQ(c.error()(row),
+                  pdt_value(shape, m.cv(i).pdt_alpha, k, y(i), y_sp(i)) - c.free_response()(row))
+            << "CV " << i << " k " << k;
+      }
+    }
+  }
+}
+
 TEST(DmcControllerTest, RandomModelsAndHorizonsSettleOnTheExactModel) {
   std::mt19937 rng{42};
   for (int trial = 0; trial < 60; ++trial) {

@@ -95,6 +95,8 @@ class DmcController {
   std::vector<int> observed_;  // n_cv: observer output of each CV, -1 = bias (empty: none)
   Eigen::VectorXd r_;          // observer n_cv: y - move-only profile of the observed CVs
   Eigen::VectorXd bias_sum_;   // n_cv: sum of the biases folded into each observed profile
+  [[nodiscard]] double pdt(const CvSpec& cv, Eigen::Index row, double y,
+                           double y_sp) const noexcept;
   [[nodiscard]] int observed(int i) const noexcept {
     return observed_.empty() ? -1 : observed_[static_cast<std::size_t>(i)];
   }
@@ -103,6 +105,10 @@ class DmcController {
   std::vector<bool> integrating_;  // n_cv: any of the CV's models integrates
   Eigen::VectorXd e_;              // rows(): s - f
   Eigen::VectorXd f_;              // rows(): free response f
+  // rows(): alpha^k and (1 + k Ts / tau) of the PDT at each row's lead k, so that the per-sample
+  // error needs no pow() or log() (same operands, so the same bits as pdt_value).
+  Eigen::VectorXd pdt_ak_;
+  Eigen::VectorXd pdt_growth_;
 };
 
 }  // namespace flexctl::mpc
