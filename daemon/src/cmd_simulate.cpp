@@ -1,11 +1,15 @@
 #include <spdlog/spdlog.h>
 #include <unistd.h>
 
+#include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cstdio>
+#include <exception>
 #include <filesystem>
 #include <iostream>
 #include <stdexcept>
+#include <thread>
 #include <vector>
 
 #include "flexctl/daemon/commands.hpp"
@@ -138,28 +142,61 @@ int cmd_simulate(const config::Config& cfg, const SimulateOptions& opt) {
   // NC, MC, PC and MP realise the same theta <- v_m models for their observers: one ERA.
   mpc::RealizationCache realizations;
   const bool tty = isatty(STDERR_FILENO) == 1;
-  std::vector<SimulationResult> results;
-  bool any_fault = false;
+  std::vector<SimulationResult> results(kinds.size());
+  std::vector<std::exception_ptr> errors(kinds.size());
   const auto wall0 = std::chrono::steady_clock::now();
-  for (const mpc::SchemeKind kind : kinds) {
-    const std::string name(mpc::to_string(kind));
+  auto run_one = [&](std::size_t i, bool with_progress) {
+    const std::string name(mpc::to_string(kinds[i]));
     ProgressFn progress;
-    if (tty) {
+    if (with_progress) {
       progress = [&name](double done, double total) {
         std::fprintf(stderr, "\rsimulate %-4s %6.1f / %.1f s", name.c_str(), done, total);
         if (done >= total) std::fprintf(stderr, "\r\033[K");
       };
     }
-    const std::filesystem::path dir(opt.out_dir);
-    const std::string csv =
-        opt.out_dir.empty() ? std::string() : (dir / ("telemetry_" + name + ".csv")).string();
-    SimulationResult r = simulate(cfg, plant, models, kind, opt.duration_s, progress, csv, &realizations);
+    try {
+      const std::filesystem::path dir(opt.out_dir);
+      const std::string csv =
+          opt.out_dir.empty() ? std::string() : (dir / ("telemetry_" + name + ".csv")).string();
+      SimulationResult r =
+          simulate(cfg, plant, models, kinds[i], opt.duration_s, progress, csv, &realizations);
+      if (!opt.out_dir.empty()) write_trace_csv((dir / ("trace_" + name + ".csv")).string(), r);
+      r.trace = TruthTrace{};  // the metrics are computed; free the sub-step trace
+      r.samples.clear();
+      results[i] = std::move(r);
+    } catch (...) {
+      errors[i] = std::current_exception();
+    }
+  };
+  // Each scheme's run is independent and single-threaded (its own scheme, SimDaq and seeded
+  // noise), so running them on two workers changes nothing in the results, which are reported in
+  // the order asked. Interactively (stderr a terminal) they run one by one to show progress.
+  const std::size_t workers =
+      tty ? 1
+          : std::min<std::size_t>(
+                {2, kinds.size(), std::max(1U, std::thread::hardware_concurrency())});
+  if (workers <= 1) {
+    for (std::size_t i = 0; i < kinds.size(); ++i) run_one(i, tty);
+  } else {
+    // Last scheme first: for `all` that is MIMO, whose observer has the largest Hankel SVD, so
+    // the other worker runs the four schemes that share one realisation meanwhile.
+    std::atomic<std::size_t> taken{0};
+    auto worker = [&] {
+      for (std::size_t n = taken++; n < kinds.size(); n = taken++)
+        run_one(kinds.size() - 1 - n, false);
+    };
+    std::thread helper(worker);
+    worker();
+    helper.join();
+  }
+  bool any_fault = false;
+  for (std::size_t i = 0; i < kinds.size(); ++i) {
+    if (errors[i]) std::rethrow_exception(errors[i]);
+    const SimulationResult& r = results[i];
     any_fault = any_fault || r.faulted;
-    if (r.faulted) spdlog::error("{}: fault {}; outputs were set to 0 V", name, r.fault);
-    if (!opt.out_dir.empty()) write_trace_csv((dir / ("trace_" + name + ".csv")).string(), r);
-    r.trace = TruthTrace{};  // the metrics are computed; free the sub-step trace
-    r.samples.clear();
-    results.push_back(std::move(r));
+    if (r.faulted) {
+      spdlog::error("{}: fault {}; outputs were set to 0 V", mpc::to_string(r.scheme), r.fault);
+    }
   }
   const double wall_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();

@@ -262,14 +262,37 @@ bool same_models(const std::vector<std::vector<StepModel>>& a,
 
 Realization RealizationCache::get(const std::vector<std::vector<StepModel>>& models, double ts_s,
                                   const RealizationOptions& options) {
-  for (const Entry& e : entries_) {
-    if (e.ts_s == ts_s && same_options(e.options, options) && same_models(e.models, models)) {
-      return e.result;
+  std::promise<Realization> promise;
+  std::shared_future<Realization> result;
+  bool compute = false;
+  {
+    const std::lock_guard<std::mutex> lock(mutex_);
+    for (const Entry& e : entries_) {
+      if (e.ts_s == ts_s && same_options(e.options, options) && same_models(e.models, models)) {
+        result = e.result;
+        break;
+      }
+    }
+    if (!result.valid()) {
+      result = promise.get_future().share();
+      entries_.push_back(Entry{models, ts_s, options, result});
+      compute = true;
     }
   }
-  Realization r = realize(models, ts_s, options);
-  entries_.push_back(Entry{models, ts_s, options, r});
-  return r;
+  // Realise outside the lock so that other models need not wait for this one.
+  if (compute) {
+    try {
+      promise.set_value(realize(models, ts_s, options));
+    } catch (...) {
+      promise.set_exception(std::current_exception());
+    }
+  }
+  return result.get();
+}
+
+int RealizationCache::computed() const {
+  const std::lock_guard<std::mutex> lock(mutex_);
+  return static_cast<int>(entries_.size());
 }
 
 Eigen::VectorXd step_response(const Realization& r, int cv, int mv, Eigen::Index n) {

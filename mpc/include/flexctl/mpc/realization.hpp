@@ -6,6 +6,9 @@
 /// closed-loop analysis gets an n-state model instead of ~3000 step coefficients per pair.
 
 #include <Eigen/Core>
+#include <future>
+#include <list>
+#include <mutex>
 #include <vector>
 
 #include "flexctl/mpc/dmc_model.hpp"
@@ -91,24 +94,27 @@ struct Realization {
 /// motor-driving controller of NC, MC, PC and MP realises the same theta <- v_m model, and one
 /// ERA costs a Hankel SVD (150 x 150 per CV and MV block). A hit returns a copy of the stored
 /// result, bit for bit what `realize` would return again (the inputs compare equal exactly).
-/// Lifecycle: one per setup pass (e.g. one `flexctl simulate`); not thread-safe, not real-time.
+/// Lifecycle: one per setup pass (e.g. one `flexctl simulate`). Thread-safe: a caller that asks
+/// for models another thread is realising waits for that result; different models are realised
+/// concurrently. Not real-time safe.
 class RealizationCache {
  public:
   /// `realize(models, ts_s, options)`, computed on the first call with equal arguments.
-  /// @throws what `realize` throws (nothing is stored then).
+  /// @throws what `realize` throws (to every caller of those arguments).
   [[nodiscard]] Realization get(const std::vector<std::vector<StepModel>>& models, double ts_s,
                                 const RealizationOptions& options = {});
   /// Calls that ran the ERA (the others were hits).
-  [[nodiscard]] int computed() const noexcept { return static_cast<int>(entries_.size()); }
+  [[nodiscard]] int computed() const;
 
  private:
   struct Entry {
     std::vector<std::vector<StepModel>> models;
     double ts_s = 0.0;
     RealizationOptions options;
-    Realization result;
+    std::shared_future<Realization> result;
   };
-  std::vector<Entry> entries_;
+  mutable std::mutex mutex_;
+  std::list<Entry> entries_;  // a list: entries stay put while others are added
 };
 
 /// Unit-step response of CV i to MV j of a realisation from rest, k = 1..n: n entries.
