@@ -17,6 +17,11 @@
 //   max_qp_iter (most QP iterations of one sample), and the samples that ended constrained or at
 //   the iteration limit.
 // - BM_Simulate/<scheme> a 20 s stepped run of paper-simulation.
+// - BM_SimulateAll/<preset> what `flexctl simulate --scheme all` computes after the config: the
+//   exact step models, then the five schemes' 20 s runs sharing one RealizationCache, on one
+//   thread (the command spreads the runs over two workers). Repetitions report the median, and
+//   `x_plant` is that time over the raw plant cost of the same 100 s (BM_PlantBaseline/<preset>:
+//   the 100,000 SimPlant 1 ms sub-steps alone, inputs held), measured in the same run.
 
 #include <benchmark/benchmark.h>
 
@@ -33,6 +38,7 @@
 #include "flexctl/daemon/simulate.hpp"
 #include "flexctl/hal/beam_model.hpp"
 #include "flexctl/hal/sim_daq.hpp"
+#include "flexctl/hal/sim_plant.hpp"
 
 namespace {
 
@@ -179,6 +185,53 @@ void simulate_run(benchmark::State& state, SchemeKind kind) {
                                                      benchmark::Counter::kIsRate);
 }
 
+constexpr int kAllSubsteps = 5 * 20'000;  // five schemes x 20 s at 1 ms
+
+/// Fastest of 20 passes over kAllSubsteps plant sub-steps [s]: the baseline of x_plant. The
+/// fastest pass, so that a preempted pass on the shared machine does not inflate the baseline.
+double plant_baseline_s(const Setup& s) {
+  static std::map<const Setup*, double> cache;
+  if (const auto it = cache.find(&s); it != cache.end()) return it->second;
+  double best = 1e9;
+  for (int pass = 0; pass < 20; ++pass) {
+    flexctl::hal::SimPlant plant(*s.plant, s.cfg.sim);
+    const auto t0 = flexctl::bench::Clock::now();
+    for (int i = 0; i < kAllSubsteps; ++i) plant.step(1.0, 1.0);
+    benchmark::DoNotOptimize(plant.state().data());
+    best = std::min(best, std::chrono::duration<double>(flexctl::bench::Clock::now() - t0).count());
+  }
+  return cache.emplace(&s, best).first->second;
+}
+
+void plant_baseline(benchmark::State& state, std::string preset) {
+  const Setup& s = setup_of(preset);
+  for (auto _ : state) {
+    flexctl::hal::SimPlant plant(*s.plant, s.cfg.sim);
+    for (int i = 0; i < kAllSubsteps; ++i) plant.step(1.0, 1.0);
+    benchmark::DoNotOptimize(plant.state().data());
+  }
+}
+
+void simulate_all(benchmark::State& state, std::string preset) {
+  const Setup& s = setup_of(preset);
+  const double baseline_s = plant_baseline_s(s);
+  double total_s = 0.0;
+  for (auto _ : state) {
+    const auto t0 = flexctl::bench::Clock::now();
+    const flexctl::mpc::PlantStepModels models = flexctl::daemon::exact_step_models(
+        *s.plant, flexctl::daemon::period_s(s.cfg), flexctl::daemon::model_length_samples(s.cfg));
+    flexctl::mpc::RealizationCache realizations;
+    for (const SchemeKind k : kSchemes) {
+      auto r = flexctl::daemon::simulate(s.cfg, *s.plant, models, k, 20.0, {}, {}, &realizations);
+      benchmark::DoNotOptimize(r.metrics.tip_max_14_15_mm);
+    }
+    total_s += std::chrono::duration<double>(flexctl::bench::Clock::now() - t0).count();
+  }
+  state.counters["x_plant"] = total_s / static_cast<double>(state.iterations()) / baseline_s;
+  state.counters["x_real_time"] = benchmark::Counter(
+      100.0 * static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
+}
+
 const bool kRegistered = [] {
   for (const char* preset : {"paper-simulation", "lab-rig", "lab-rig-constrained"}) {
     for (const SchemeKind k : kSchemes) {
@@ -200,6 +253,18 @@ const bool kRegistered = [] {
   for (const SchemeKind k : kSchemes) {
     const std::string name = "BM_Simulate/" + std::string(flexctl::mpc::to_string(k));
     benchmark::RegisterBenchmark(name.c_str(), simulate_run, k)->Unit(benchmark::kMillisecond);
+  }
+  for (const char* preset : {"lab-rig-constrained", "paper-simulation"}) {
+    benchmark::RegisterBenchmark(("BM_PlantBaseline/" + std::string(preset)).c_str(),
+                                 plant_baseline, std::string(preset))
+        ->Repetitions(5)
+        ->ReportAggregatesOnly(true)
+        ->Unit(benchmark::kMillisecond);
+    benchmark::RegisterBenchmark(("BM_SimulateAll/" + std::string(preset)).c_str(), simulate_all,
+                                 std::string(preset))
+        ->Repetitions(5)
+        ->ReportAggregatesOnly(true)
+        ->Unit(benchmark::kMillisecond);
   }
   return true;
 }();
