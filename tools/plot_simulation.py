@@ -19,8 +19,14 @@ import numpy as np  # noqa: E402
 
 def load(directory, scheme):
     path = os.path.join(directory, f"trace_{scheme}.csv")
-    data = np.genfromtxt(path, delimiter=",", comments="#", names=True)
-    return data
+    # genfromtxt's names=True would take the first '#' line for the column names: skip them.
+    with open(path) as f:
+        leading = 0
+        for line in f:
+            if not line.startswith("#"):
+                break
+            leading += 1
+    return np.genfromtxt(path, delimiter=",", names=True, skip_header=leading)
 
 
 def main(argv):

@@ -26,6 +26,7 @@ struct SimulateOptions {
   bool json = false;           ///< one JSON object on stdout instead of the table
   std::string out_dir;         ///< telemetry CSV and figures per scheme; empty = none
   bool plots = true;           ///< run tools/plot_simulation.py when out_dir is set
+  std::string model_path;      ///< identified model file (step_models_for); empty = exact models
 };
 [[nodiscard]] int cmd_simulate(const config::Config& cfg, const SimulateOptions& opt);
 
@@ -38,6 +39,14 @@ struct ModelOptions {
 };
 [[nodiscard]] int cmd_model(const config::Config& cfg, const ModelOptions& opt);
 
+/// `flexctl analyze`: closed-loop poles and stability of a tuning on the configured plant.
+struct AnalyzeOptions {
+  std::string scheme = "MP";  ///< NC, MC, PC, MP or MIMO
+  bool json = false;          ///< DESIGN.md section 7's JSON instead of text
+  std::string model_path;     ///< controllers on this model file's step models; empty = exact
+};
+[[nodiscard]] int cmd_analyze(const config::Config& cfg, const AnalyzeOptions& opt);
+
 /// `flexctl run`: a scheme in real time on the configured backend.
 struct RunCommandOptions {
   std::string scheme = "MP";  ///< NC, MC, PC, MP or MIMO
@@ -45,8 +54,22 @@ struct RunCommandOptions {
   double duration_s = 0.0;    ///< [s]; 0 = until SIGINT / SIGTERM or a fault
   bool json = false;          ///< one JSON object (metrics on sim, loop statistics)
   std::string out_dir;        ///< telemetry CSV and fault report; empty = a temporary directory
+  bool force = false;         ///< arm even if the predicted closed loop is unstable
+  std::string model_path;     ///< identified model file (step_models_for); empty = exact models
 };
 [[nodiscard]] int cmd_run(const config::Config& cfg, const RunCommandOptions& opt);
+
+/// `flexctl identify`: the step-test plan through the loop, estimation, the model file.
+/// Exit codes: 0 model written, 3 aborted by a fault (travel limit...; outputs at 0 V, no
+/// model), 1 interrupted or nothing usable estimated, 2 bad configuration or --out.
+struct IdentifyOptions {
+  std::string backend;     ///< sim or comedi; main() turns it into a daq.backend override
+  std::string out;         ///< model file to write (YAML, config/model_file.hpp)
+  bool real_time = false;  ///< sim: pace the plan at Ts (comedi always does)
+  std::string plot_dir;    ///< write identified (and on sim exact) step responses + figure here
+  bool json = false;       ///< one JSON object instead of the table
+};
+[[nodiscard]] int cmd_identify(const config::Config& cfg, const IdentifyOptions& opt);
 
 /// `flexctl safe-outputs`: 0 V on every output from a fresh process (ExecStopPost).
 [[nodiscard]] int cmd_safe_outputs(const config::Config& cfg);
