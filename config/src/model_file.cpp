@@ -460,8 +460,8 @@ void write_model_file(const std::string& path, const mpc::PlantStepModels& model
     }
   }
   t += "checksum: " +
-       detail::quote(checksum_text(kModelSchemaVersion, models.ts_s, static_cast<std::int64_t>(length),
-                           pairs)) +
+       detail::quote(checksum_text(kModelSchemaVersion, models.ts_s,
+                                   static_cast<std::int64_t>(length), pairs)) +
        "\n";
   t += "end: true\n";
   if (t.size() > detail::kMaxTextBytes) {

@@ -205,22 +205,16 @@ void write_loop_json(JsonWriter& w, const LoopStats& s) {
 RtLoop::RtLoop(hal::Daq& daq, mpc::Scheme& scheme, const config::LoopParams& loop,
                const config::SupervisorParams& supervisor, const config::TelemetryParams& telemetry,
                std::filesystem::path out_dir, RunOptions options)
-    : daq_(daq),
-      loop_(loop),
-      options_(std::move(options)),
-      out_dir_(std::move(out_dir)),
-      period_ns_(checked_period_ns(loop)),
-      period_s_(static_cast<double>(period_ns_) * kNsToS),
-      max_cycles_(options_.cycles > 0 ? options_.cycles
-                                      : cycles_for(options_.duration_s, period_s_)),
-      telemetry_(open_telemetry(out_dir_, options_, telemetry, period_s_)),
-      cycle_(
-          daq, scheme, supervisor, loop.overrun_burst, options_.sensors,
-          CycleOptions{.sim = options_.sim, .telemetry = telemetry_.get(), .clock = &rt::now_ns}) {
-  finish_setup();
-}
+    : RtLoop(daq, &scheme, nullptr, loop, supervisor, telemetry, std::move(out_dir),
+             std::move(options)) {}
 
 RtLoop::RtLoop(hal::Daq& daq, CycleLaw& law, const config::LoopParams& loop,
+               const config::SupervisorParams& supervisor, const config::TelemetryParams& telemetry,
+               std::filesystem::path out_dir, RunOptions options)
+    : RtLoop(daq, nullptr, &law, loop, supervisor, telemetry, std::move(out_dir),
+             std::move(options)) {}
+
+RtLoop::RtLoop(hal::Daq& daq, mpc::Scheme* scheme, CycleLaw* law, const config::LoopParams& loop,
                const config::SupervisorParams& supervisor, const config::TelemetryParams& telemetry,
                std::filesystem::path out_dir, RunOptions options)
     : daq_(daq),
@@ -232,8 +226,11 @@ RtLoop::RtLoop(hal::Daq& daq, CycleLaw& law, const config::LoopParams& loop,
       max_cycles_(options_.cycles > 0 ? options_.cycles
                                       : cycles_for(options_.duration_s, period_s_)),
       telemetry_(open_telemetry(out_dir_, options_, telemetry, period_s_)),
+      scheme_law_(scheme != nullptr ? std::optional<SchemeLaw>(std::in_place, *scheme)
+                                    : std::nullopt),
       cycle_(
-          daq, law, supervisor, loop.overrun_burst, options_.sensors,
+          daq, scheme_law_ ? static_cast<CycleLaw&>(*scheme_law_) : *law, supervisor,
+          loop.overrun_burst, options_.sensors,
           CycleOptions{.sim = options_.sim, .telemetry = telemetry_.get(), .clock = &rt::now_ns}) {
   finish_setup();
 }

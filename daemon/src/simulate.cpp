@@ -22,8 +22,7 @@ constexpr double kRadToDeg = 180.0 / std::numbers::pi;
 SimulationResult simulate(const config::Config& cfg, const hal::BeamModel& plant,
                           const mpc::PlantStepModels& models, mpc::SchemeKind kind,
                           double duration_s, const ProgressFn& progress,
-                          const std::string& telemetry_csv,
-                          mpc::RealizationCache* realizations) {
+                          const std::string& telemetry_csv, mpc::RealizationCache* realizations) {
   if (!(duration_s > 0.0) || !std::isfinite(duration_s)) {
     throw std::invalid_argument("duration must be a positive number of seconds, got " +
                                 std::to_string(duration_s));

@@ -118,7 +118,7 @@ void DmcController::compute(const Eigen::Ref<const Eigen::VectorXd>& y,
 }
 
 double DmcController::pdt(const CvSpec& cv, Eigen::Index row, double y,
-                         double y_sp) const noexcept {
+                          double y_sp) const noexcept {
   // pdt_value() with alpha^k and 1 + x precomputed; the expressions keep its evaluation order.
   if (cv.pdt_alpha <= 0.0) return y_sp;
   const double ak = pdt_ak_(row);

@@ -25,6 +25,7 @@
 #include "flexctl/mpc/dmc_model.hpp"
 #include "flexctl/mpc/profile.hpp"
 #include "flexctl/mpc/step_model.hpp"
+#include "mpc/test_models.hpp"
 
 namespace {
 
@@ -33,6 +34,7 @@ using flexctl::mpc::DmcModel;
 using flexctl::mpc::MvSpec;
 using flexctl::mpc::PredictedProfiles;
 using flexctl::mpc::StepModel;
+using flexctl::mpc::second_order;
 
 constexpr Eigen::Index kModelLength = 3000;  // Nm: 30 s at Ts = 10 ms
 constexpr int kWarmupSamples = 1000;
@@ -99,22 +101,6 @@ class RingProfiles {
   Eigen::VectorXd moves_sum_;
 };
 
-/// Step response of a damped second-order system (gain g, natural frequency w rad/sample,
-/// damping z), optionally in series with an integrator (the motor angle).
-StepModel second_order(double g, double w, double z, bool integrating) {
-  Eigen::VectorXd a(kModelLength);
-  const double wd = w * std::sqrt(1.0 - z * z);
-  double integral = 0.0;
-  for (Eigen::Index k = 1; k <= kModelLength; ++k) {
-    const double t = static_cast<double>(k);
-    const double s =
-        g * (1.0 - std::exp(-z * w * t) * (std::cos(wd * t) + z * w / wd * std::sin(wd * t)));
-    integral += s;
-    a(k - 1) = integrating ? integral : s;
-  }
-  return StepModel(a, integrating);
-}
-
 /// MP's two controllers with the paper's experiment horizons: [theta; V_oc] <- v_m (P = 30 / 15,
 /// nu = 3, 2 pairs) and V_oc <- v_p (P = 15, nu = 2, 1 pair).
 struct MpModels {
@@ -123,9 +109,12 @@ struct MpModels {
 };
 
 MpModels mp_models() {
-  CvSpec theta{.models = {second_order(0.02, 0.3, 0.9, true)}, .prediction_horizon = 30};
-  CvSpec voc_m{.models = {second_order(0.5, 0.12, 0.01, false)}, .prediction_horizon = 15};
-  CvSpec voc_p{.models = {second_order(0.8, 0.12, 0.01, false)}, .prediction_horizon = 15};
+  CvSpec theta{.models = {second_order(0.02, 0.3, 0.9, kModelLength, true)},
+               .prediction_horizon = 30};
+  CvSpec voc_m{.models = {second_order(0.5, 0.12, 0.01, kModelLength, false)},
+               .prediction_horizon = 15};
+  CvSpec voc_p{.models = {second_order(0.8, 0.12, 0.01, kModelLength, false)},
+               .prediction_horizon = 15};
   return MpModels{DmcModel({theta, voc_m}, {MvSpec{.move_horizon = 3, .lambda = 0.1}}),
                   DmcModel({voc_p}, {MvSpec{.move_horizon = 2, .lambda = 0.1}})};
 }

@@ -282,7 +282,11 @@ class RtLoop {
   [[nodiscard]] std::filesystem::path telemetry_path() const;
 
  private:
-  void finish_setup();  // what both constructors do after the members
+  // Both public constructors: exactly one of scheme (wrapped in scheme_law_) and law is set.
+  RtLoop(hal::Daq& daq, mpc::Scheme* scheme, CycleLaw* law, const config::LoopParams& loop,
+         const config::SupervisorParams& supervisor, const config::TelemetryParams& telemetry,
+         std::filesystem::path out_dir, RunOptions options);
+  void finish_setup();
   static void* thread_entry(void* self) noexcept;
   void thread_main() noexcept;
   void run_cycles() noexcept;
@@ -297,6 +301,7 @@ class RtLoop {
   double period_s_;
   std::uint64_t max_cycles_;  // 0 = unbounded
   std::unique_ptr<TelemetryWriter> telemetry_;
+  std::optional<SchemeLaw> scheme_law_;  // set when built from a scheme; before cycle_
   ControlCycle cycle_;
 
   std::atomic<bool> stop_{false};
