@@ -20,6 +20,8 @@ void check_options(const RealizationOptions& o) {
     os << "realize: max_order (" << o.max_order << ") must be >= 1";
   } else if (o.hankel_blocks < 0) {
     os << "realize: hankel_blocks (" << o.hankel_blocks << ") must be >= 0 (0 = automatic)";
+  } else if (o.hankel_block_rows < 0) {
+    os << "realize: hankel_block_rows (" << o.hankel_block_rows << ") must be >= 0 (0 = automatic)";
   } else if (!(o.slope_threshold > 0.0 && o.slope_threshold < 1.0)) {
     os << "realize: slope_threshold (" << o.slope_threshold << ") must be in (0, 1)";
   }
@@ -32,34 +34,35 @@ void check_options(const RealizationOptions& o) {
 void refine(const Eigen::MatrixXd& A, Eigen::MatrixXd& B, Eigen::MatrixXd& C,
             const Eigen::MatrixXd& a, Eigen::Index p, Eigen::Index m, Eigen::Index nm) {
   const Eigen::Index n = A.rows();
-  // B: for every MV column j, [C S_1; ...; C S_Nm] b_j = [a_1(:, j); ...].
+  // B: for every MV column j, [C S_1; ...; C S_Nm] b_j = [a_1(:, j); ...]. The rows of a are
+  // already stacked that way.
   {
     Eigen::MatrixXd Phi(nm * p, n);
     Eigen::MatrixXd CAk = C;  // C A^{k-1}
+    Eigen::MatrixXd next(p, n);
     Eigen::MatrixXd G = Eigen::MatrixXd::Zero(p, n);
     for (Eigen::Index k = 0; k < nm; ++k) {
       G += CAk;
       Phi.middleRows(k * p, p) = G;
-      CAk = CAk * A;
+      next.noalias() = CAk * A;
+      CAk.swap(next);
     }
-    const Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr(Phi);
-    Eigen::MatrixXd rhs(nm * p, m);
-    for (Eigen::Index k = 0; k < nm; ++k) rhs.middleRows(k * p, p) = a.middleRows(k * p, p);
-    B = qr.solve(rhs);
+    B = Eigen::ColPivHouseholderQR<Eigen::MatrixXd>(Phi).solve(a);
   }
   // C: for every CV row i, [(S_1 B)^T; ...] c_i^T = [a_1(i, :)^T; ...].
   {
     Eigen::MatrixXd Phi(nm * m, n);
     Eigen::MatrixXd X = Eigen::MatrixXd::Zero(n, m);  // S_k B, the state step response
+    Eigen::MatrixXd next(n, m);
     for (Eigen::Index k = 0; k < nm; ++k) {
-      X = A * X + B;
+      next.noalias() = A * X;
+      X = next + B;
       Phi.middleRows(k * m, m) = X.transpose();
     }
-    const Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr(Phi);
     Eigen::MatrixXd rhs(nm * m, p);
     for (Eigen::Index k = 0; k < nm; ++k)
       rhs.middleRows(k * m, m) = a.middleRows(k * p, p).transpose();
-    C = qr.solve(rhs).transpose();
+    C = Eigen::ColPivHouseholderQR<Eigen::MatrixXd>(Phi).solve(rhs).transpose();
   }
 }
 
@@ -146,9 +149,15 @@ Realization realize(const std::vector<std::vector<StepModel>>& models, double ts
   const Eigen::Index blocks = options.hankel_blocks > 0
                                   ? std::min<Eigen::Index>(options.hankel_blocks, (nm - 1) / 2)
                                   : std::min<Eigen::Index>(kDefaultHankelBlocks, (nm - 1) / 2);
-  Eigen::MatrixXd H0(blocks * p, blocks * m);
-  Eigen::MatrixXd H1(blocks * p, blocks * m);
-  for (Eigen::Index r = 0; r < blocks; ++r) {
+  const Eigen::Index rows =
+      options.hankel_block_rows > 0
+          ? std::min<Eigen::Index>(options.hankel_block_rows, blocks)
+          : std::min<Eigen::Index>(
+                std::max<Eigen::Index>(kDefaultHankelBlockRows, (options.max_order + p) / p),
+                blocks);
+  Eigen::MatrixXd H0(rows * p, blocks * m);
+  Eigen::MatrixXd H1(rows * p, blocks * m);
+  for (Eigen::Index r = 0; r < rows; ++r) {
     for (Eigen::Index c = 0; c < blocks; ++c) {
       H0.block(r * p, c * m, p, m) = h.middleRows((r + c) * p, p);
       H1.block(r * p, c * m, p, m) = h.middleRows((r + c + 1) * p, p);
@@ -205,9 +214,12 @@ Realization realize(const std::vector<std::vector<StepModel>>& models, double ts
   out.fit.max_relative_error = Eigen::MatrixXd::Zero(p, m);
   Eigen::MatrixXd peak = Eigen::MatrixXd::Zero(p, m);
   Eigen::MatrixXd X = Eigen::MatrixXd::Zero(n, m);
+  Eigen::MatrixXd next(n, m);
+  Eigen::MatrixXd y(p, m);
   for (Eigen::Index k = 1; k <= nm; ++k) {
-    X = out.A * X + out.B;
-    const Eigen::MatrixXd y = out.C * X;
+    next.noalias() = out.A * X;
+    X = next + out.B;
+    y.noalias() = out.C * X;
     for (Eigen::Index i = 0; i < p; ++i) {
       for (Eigen::Index j = 0; j < m; ++j) {
         const double a = models[static_cast<std::size_t>(i)][static_cast<std::size_t>(j)].a(k);
@@ -237,8 +249,8 @@ namespace {
 
 bool same_options(const RealizationOptions& a, const RealizationOptions& b) noexcept {
   return a.relative_threshold == b.relative_threshold && a.max_order == b.max_order &&
-         a.hankel_blocks == b.hankel_blocks && a.slope_threshold == b.slope_threshold &&
-         a.refine == b.refine;
+         a.hankel_blocks == b.hankel_blocks && a.hankel_block_rows == b.hankel_block_rows &&
+         a.slope_threshold == b.slope_threshold && a.refine == b.refine;
 }
 
 bool same_models(const std::vector<std::vector<StepModel>>& a,

@@ -220,6 +220,40 @@ TEST_F(BeamRealizationTest, ControllerSubsetsHaveTheirMinimalOrders) {
   EXPECT_LT(pc.fit.worst_relative_error, kBeamFitTolerance);
 }
 
+TEST_F(BeamRealizationTest, ShortHankelSideRealisesTheSameSystemAsTheSquareHankel) {
+  // The default Hankel is 50 block rows x 150 block columns; the square 150 x 150 one of the
+  // same window is the reference. Exact data of an order-10 system: both must find order 10,
+  // the plant's poles and a fit within the beam tolerance.
+  RealizationOptions square;
+  square.hankel_block_rows = kDefaultHankelBlocks;
+  const hal::ZohPlant z = hal::discretise_zoh(model_->A(), model_->B(), kTs);
+  for (const auto& models :
+       {std::vector<std::vector<StepModel>>{{pair(0, 0)}},
+        std::vector<std::vector<StepModel>>{{pair(0, 0), pair(0, 1)}}, *pairs_}) {
+    const Realization fast = realize(models, kTs);
+    const Realization ref = realize(models, kTs, square);
+    EXPECT_EQ(fast.order(), ref.order());
+    EXPECT_EQ(fast.order(), model_->n_states());
+    EXPECT_LT(fast.fit.worst_relative_error, kBeamFitTolerance);
+    EXPECT_LT(ref.fit.worst_relative_error, kBeamFitTolerance);
+    expect_same_poles(fast.A, ref.A, kBeamPoleTolerance);
+    expect_same_poles(fast.A, z.Ad, kBeamPoleTolerance);
+    // Each Hankel side bounds the number of singular values.
+    EXPECT_EQ(fast.hankel_singular_values.size(),
+              std::min<Eigen::Index>(kDefaultHankelBlockRows * fast.n_cv(),
+                                     kDefaultHankelBlocks * fast.n_mv()));
+  }
+  // Rows never exceed the columns, and a short side that cannot hold max_order states is
+  // widened to hold them.
+  RealizationOptions tall;
+  tall.hankel_blocks = 20;
+  tall.hankel_block_rows = 200;
+  EXPECT_EQ(realize({{pair(0, 0)}}, kTs, tall).hankel_singular_values.size(), 20);
+  RealizationOptions big_order;
+  big_order.max_order = 80;
+  EXPECT_EQ(realize({{pair(0, 0)}}, kTs, big_order).hankel_singular_values.size(), 81);
+}
+
 TEST_F(BeamRealizationTest, OrderCapAndDmcModelOverload) {
   RealizationOptions o;
   o.max_order = 4;
@@ -296,6 +330,9 @@ TEST(RealizationTest, RejectsBadInput) {
   EXPECT_THROW((void)realize({{m}}, 0.01, o), std::invalid_argument);
   o = RealizationOptions{};
   o.max_order = 0;
+  EXPECT_THROW((void)realize({{m}}, 0.01, o), std::invalid_argument);
+  o = RealizationOptions{};
+  o.hankel_block_rows = -1;
   EXPECT_THROW((void)realize({{m}}, 0.01, o), std::invalid_argument);
   const Realization r = realize({{m}}, 0.01);
   EXPECT_THROW((void)step_response(r, 1, 0, 5), std::invalid_argument);

@@ -27,9 +27,15 @@ struct RealizationOptions {
   double relative_threshold = 1e-8;
   /// Order cap of the ERA part (the exact integrator states come on top) [states].
   int max_order = 40;
-  /// Block rows (= block columns) of the Hankel matrix; 0 = automatic,
-  /// min(kDefaultHankelBlocks, (Nm - 1) / 2). The pulse responses up to 2 * blocks + 1 are used.
+  /// Block columns of the Hankel matrix, the time window it spans; 0 = automatic,
+  /// min(kDefaultHankelBlocks, (Nm - 1) / 2). The pulse responses up to rows + blocks + 1 are
+  /// used.
   int hankel_blocks = 0;
+  /// Block rows of the Hankel matrix; 0 = automatic, the fewest that can hold max_order states
+  /// but at least kDefaultHankelBlockRows, and never more than the block columns. Any rows x
+  /// columns above the system order realise exact data exactly; the SVD costs
+  /// O(rows^2 x columns), so a short side keeps the long window affordable.
+  int hankel_block_rows = 0;
   /// Rank threshold of the matrix of final slopes, relative to its largest singular value.
   double slope_threshold = 1e-9;
   /// Refit B, then C, by linear least squares on all Nm step coefficients once A is known.
@@ -37,9 +43,12 @@ struct RealizationOptions {
   bool refine = true;
 };
 
-/// Default Hankel size: 150 blocks = 1.5 s at Ts = 10 ms, several periods of the slowest beam
-/// mode, and a 300 x 300 SVD for a 2 x 2 model.
+/// Default Hankel window: 150 block columns = 1.5 s at Ts = 10 ms, several periods of the
+/// slowest beam mode.
 inline constexpr int kDefaultHankelBlocks = 150;
+/// Default Hankel depth: 50 block rows. On the beam models a 50 x 150 Hankel gives the same order
+/// and a fit as good as the 150 x 150 one (both ~1e-10 of the peak), at a tenth of the SVD time.
+inline constexpr int kDefaultHankelBlockRows = 50;
 
 /// Fit of a realisation against the step coefficients it was built from, k = 1..Nm.
 struct RealizationFit {
