@@ -22,10 +22,39 @@ find_package(yaml-cpp REQUIRED)
 find_package(spdlog REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(Threads REQUIRED)
-pkg_check_modules(SYSTEMD REQUIRED IMPORTED_TARGET libsystemd)
+# Headers only: the daemon loads libsystemd with dlopen when `serve` needs it (daemon/systemd.hpp).
+pkg_check_modules(SYSTEMD REQUIRED libsystemd)
 if(FLEXCTL_WITH_COMEDI)
   pkg_check_modules(COMEDI REQUIRED IMPORTED_TARGET comedilib)
 endif()
+
+# Every shared library costs about 1 ms of process start on the paravirtualised machines CI and
+# the lab PC run on (mapping, relocation and page faults), against a 10 ms budget for a whole
+# `flexctl simulate --scheme all`. So the libraries Debian also ships as archives are linked
+# statically, spdlog and fmt are used header-only, and the flexctl executable carries its own
+# libstdc++ (FLEXCTL_STATIC_DEPS=OFF links everything shared).
+option(FLEXCTL_STATIC_DEPS "Link yaml-cpp, libcomedi and libstdc++ statically into flexctl" ON)
+add_library(flexctl_yaml INTERFACE)
+add_library(flexctl_comedi INTERFACE)
+find_library(FLEXCTL_YAML_CPP_ARCHIVE NAMES libyaml-cpp.a)
+find_library(FLEXCTL_COMEDI_ARCHIVE NAMES libcomedi.a)
+if(FLEXCTL_STATIC_DEPS AND FLEXCTL_YAML_CPP_ARCHIVE)
+  target_link_libraries(flexctl_yaml INTERFACE ${FLEXCTL_YAML_CPP_ARCHIVE})
+else()
+  target_link_libraries(flexctl_yaml INTERFACE yaml-cpp)
+endif()
+if(FLEXCTL_WITH_COMEDI)
+  target_include_directories(flexctl_comedi INTERFACE ${COMEDI_INCLUDE_DIRS})
+  if(FLEXCTL_STATIC_DEPS AND FLEXCTL_COMEDI_ARCHIVE)
+    target_link_libraries(flexctl_comedi INTERFACE ${FLEXCTL_COMEDI_ARCHIVE} m)
+  else()
+    target_link_libraries(flexctl_comedi INTERFACE PkgConfig::COMEDI)
+  endif()
+endif()
+# spdlog on fmt, both header-only (Debian's spdlog::spdlog_header_only still links libfmt.so).
+add_library(flexctl_spdlog INTERFACE)
+target_compile_definitions(flexctl_spdlog INTERFACE SPDLOG_FMT_EXTERNAL FMT_HEADER_ONLY=1)
+target_link_libraries(flexctl_spdlog INTERFACE Threads::Threads)
 
 # Warnings apply to our targets only (an interface target every module links privately).
 add_library(flexctl_warnings INTERFACE)

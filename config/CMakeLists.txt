@@ -60,6 +60,6 @@ target_include_directories(flexctl_config
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(flexctl_config
   PUBLIC flexctl::hal flexctl::mpc
-  PRIVATE yaml-cpp flexctl_warnings)
+  PRIVATE flexctl_yaml flexctl_warnings)
 
 install(FILES ${FLEXCTL_PRESET_FILES} DESTINATION ${CMAKE_INSTALL_DATADIR}/flexctl/presets)

@@ -1,4 +1,3 @@
-#include <spdlog/sinks/systemd_sink.h>
 #include <spdlog/spdlog.h>
 
 #include <chrono>
@@ -11,16 +10,28 @@
 
 #include "flexctl/daemon/commands.hpp"
 #include "flexctl/daemon/service.hpp"
+#include "flexctl/daemon/systemd.hpp"
 
 namespace flexctl::daemon {
 
 namespace {
 
 /// Under systemd the journal gets structured records (priority per level) instead of stderr.
+/// @throws std::runtime_error when systemd waits for READY=1 (NOTIFY_SOCKET) but libsystemd
+/// cannot be loaded: the unit would time out instead of saying why.
 void log_to_journal_under_systemd() {
-  if (std::getenv("JOURNAL_STREAM") == nullptr && std::getenv("NOTIFY_SOCKET") == nullptr) return;
+  const bool notify_socket = std::getenv("NOTIFY_SOCKET") != nullptr;
+  if (std::getenv("JOURNAL_STREAM") == nullptr && !notify_socket) return;
+  if (!systemd::available()) {
+    if (notify_socket) {
+      throw std::runtime_error("NOTIFY_SOCKET is set but libsystemd cannot be loaded (" +
+                               systemd::load_error() + "): cannot tell systemd we are ready");
+    }
+    spdlog::warn("libsystemd cannot be loaded ({}); logging to stderr", systemd::load_error());
+    return;
+  }
   const spdlog::level::level_enum level = spdlog::get_level();
-  auto sink = std::make_shared<spdlog::sinks::systemd_sink_mt>("flexctl");
+  auto sink = systemd::journal_sink("flexctl");
   auto logger = std::make_shared<spdlog::logger>("flexctl-journal", sink);
   logger->set_level(level);
   spdlog::set_default_logger(logger);

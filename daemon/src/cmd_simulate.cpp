@@ -15,6 +15,7 @@
 #include "flexctl/daemon/commands.hpp"
 #include "flexctl/daemon/json.hpp"
 #include "flexctl/daemon/plots.hpp"
+#include "flexctl/daemon/rt.hpp"
 #include "flexctl/daemon/setup.hpp"
 #include "flexctl/daemon/simulate.hpp"
 #include "flexctl/hal/beam_model.hpp"
@@ -135,6 +136,9 @@ int cmd_simulate(const config::Config& cfg, const SimulateOptions& opt) {
                                 " must be in (0, 3600] s");
   }
   if (!opt.out_dir.empty()) std::filesystem::create_directories(opt.out_dir);
+  // Every scheme allocates and frees the same large blocks (step models, ERA work space, the
+  // sub-step trace); keeping them mapped saves about a third of the run's CPU in page faults.
+  rt::retain_freed_heap();
   const hal::BeamModel plant(cfg.plant);
   const mpc::PlantStepModels models = step_models_for(cfg, plant, opt.model_path);
   spdlog::info("step models: {}", opt.model_path.empty()

@@ -132,11 +132,15 @@ __attribute__((noinline)) std::size_t prefault_stack(std::size_t kib) noexcept {
   return bytes;
 }
 
+void retain_freed_heap() noexcept {
+  mallopt(M_TRIM_THRESHOLD, -1);
+  mallopt(M_MMAP_MAX, 0);
+}
+
 void prefault_heap(std::size_t bytes) noexcept {
   // Freed memory stays in the process and big blocks come from the (locked) heap, not from a
   // fresh mmap that would fault on first touch in the loop.
-  mallopt(M_TRIM_THRESHOLD, -1);
-  mallopt(M_MMAP_MAX, 0);
+  retain_freed_heap();
   if (bytes == 0) return;
   auto* p = static_cast<volatile unsigned char*>(std::malloc(bytes));
   if (p == nullptr) return;

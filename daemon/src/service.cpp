@@ -11,7 +11,6 @@
 #include <sys/socket.h>
 #include <sys/stat.h>
 #include <sys/un.h>
-#include <systemd/sd-daemon.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -31,6 +30,7 @@
 #include "flexctl/daemon/json.hpp"
 #include "flexctl/daemon/setup.hpp"
 #include "flexctl/daemon/supervisor.hpp"
+#include "flexctl/daemon/systemd.hpp"
 #include "flexctl/hal/beam_model.hpp"
 #include "flexctl/hal/sim_daq.hpp"
 #include "flexctl/mpc/step_model.hpp"
@@ -285,7 +285,7 @@ struct Server::Impl {
     return fd;
   }
 
-  static void notify(const std::string& text) { (void)sd_notify(0, text.c_str()); }
+  static void notify(const std::string& text) { (void)systemd::notify(text); }
 
   // --- runs -----------------------------------------------------------------------------------
 
@@ -651,10 +651,8 @@ struct Server::Impl {
 
   int serve() {
     std::chrono::microseconds wd_interval{0};
-    std::uint64_t wd_usec = 0;
-    if (sd_watchdog_enabled(0, &wd_usec) > 0 && wd_usec > 0) {
-      wd_interval = std::chrono::microseconds(wd_usec / 2);
-    }
+    const std::uint64_t wd_usec = systemd::watchdog_usec();
+    if (wd_usec > 0) wd_interval = std::chrono::microseconds(wd_usec / 2);
     Clock::time_point next_ping = Clock::now();
     spdlog::info("serving on {} ({} backend, outputs at 0 V){}", opts.socket_path.string(),
                  cfg.daq.backend,

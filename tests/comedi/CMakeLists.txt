@@ -57,12 +57,12 @@ add_dependencies(comedi_tools_test fakecomedi)
 
 flexctl_add_test(comedi_fake_abi_test
   SOURCES fake_abi_test.cpp
-  LIBS fakecomedi_obj PkgConfig::COMEDI
+  LIBS fakecomedi_obj flexctl_comedi
   LABELS comedi)
 
 flexctl_add_test(comedi_daq_test
   SOURCES comedi_daq_test.cpp ${PROJECT_SOURCE_DIR}/tests/support/alloc_counter.cpp
-  LIBS flexctl::hal_comedi fakecomedi_obj PkgConfig::COMEDI
+  LIBS flexctl::hal_comedi fakecomedi_obj flexctl_comedi
   LABELS comedi)
 
 # flexctl itself on the Comedi backend against the preloaded fake (issue 8): metrics beside the

@@ -61,9 +61,14 @@ struct RtLimits {
 /// Call on the real-time thread before the loop. @note Not real-time safe (call once, first).
 std::size_t prefault_stack(std::size_t kib) noexcept;
 
-/// Keeps freed heap memory in the process (no trimming, no mmap for large blocks: glibc
-/// mallopt) and touches `bytes` of heap so later setup allocations do not page-fault.
-/// Process-wide. @note Not real-time safe.
+/// Keeps freed heap memory in the process: no trimming and no mmap for large blocks (glibc
+/// mallopt), so a block freed and allocated again reuses pages that are already mapped instead
+/// of faulting in fresh ones (about 10 us a page on a paravirtualised guest). Process-wide.
+/// @note Not real-time safe.
+void retain_freed_heap() noexcept;
+
+/// retain_freed_heap(), then touches `bytes` of heap so later setup allocations do not
+/// page-fault. Process-wide. @note Not real-time safe.
 void prefault_heap(std::size_t bytes) noexcept;
 
 /// Holds /dev/cpu_dma_latency at 0 us for its lifetime (the PM QoS request lasts while the file
