@@ -23,6 +23,11 @@ flexctl_add_test(daemon_rt_test
   LIBS flexctl::daemon
   LABELS unit)
 
+flexctl_add_test(daemon_systemd_test
+  SOURCES systemd_test.cpp
+  LIBS flexctl::daemon
+  LABELS unit)
+
 # The malloc interposer replaces the allocator of the whole executable: its own binary.
 flexctl_add_test(daemon_alloc_test
   SOURCES alloc_test.cpp ${PROJECT_SOURCE_DIR}/tests/support/alloc_counter.cpp
