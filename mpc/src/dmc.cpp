@@ -90,8 +90,6 @@ void DmcController::reset(const Eigen::Ref<const Eigen::VectorXd>& y) noexcept {
   f_.setZero();
 }
 
-double DmcController::predicted(int i, Eigen::Index k) const noexcept { return profiles_.at(i, k); }
-
 void DmcController::correct(const Eigen::Ref<const Eigen::VectorXd>& y) noexcept {
   for (int i = 0; i < model_->n_cv(); ++i) {
     d_(i) = y(i) - profiles_.at(i, 0);
@@ -117,34 +115,24 @@ void DmcController::compute(const Eigen::Ref<const Eigen::VectorXd>& y,
   du.noalias() = model_->first_move_gain() * e_;
 }
 
-double DmcController::pdt(const CvSpec& cv, Eigen::Index row, double y,
-                          double y_sp) const noexcept {
-  // pdt_value() with alpha^k and 1 + x precomputed; the expressions keep its evaluation order.
-  if (cv.pdt_alpha <= 0.0) return y_sp;
-  const double ak = pdt_ak_(row);
-  switch (cv.pdt_shape) {
-    case PdtShape::kFirstOrder:
-      return ak * y + (1.0 - ak) * y_sp;
-    case PdtShape::kCriticallyDamped:
-      return y_sp + (y - y_sp) * pdt_growth_(row) * ak;
-  }
-  return y_sp;
-}
-
 void DmcController::compute_error(const Eigen::Ref<const Eigen::VectorXd>& y,
                                   const Eigen::Ref<const Eigen::VectorXd>& y_sp) noexcept {
   for (int i = 0; i < model_->n_cv(); ++i) {
     const CvSpec& cv = model_->cv(i);
     const Eigen::Index off = model_->row_offset(i);
+    const int o = observed(i);
+    // Observed CVs: the bias holds the present deviation and the observer adds how it will
+    // change, C ((A^k - I) z + Gamma_k B_m w): a ramp under a constant input disturbance.
+    // Otherwise the slope correction's ramp (0 for the bias correction).
+    const double* corr = o >= 0 ? observer_->corrections(o) : nullptr;
+    const double corr0 = o >= 0 ? corr[0] : 0.0;
+    const double ramp = ramp_(i);
     for (int k = 1; k <= cv.prediction_horizon; ++k) {
-      const int o = observed(i);
-      // Observed CVs: the bias holds the present deviation and the observer adds how it will
-      // change, C ((A^k - I) z + Gamma_k B_m w): a ramp under a constant input disturbance.
-      const double f =
-          o >= 0 ? predicted(i, k) + observer_->correction(o, k) - observer_->correction(o, 0)
-                 : predicted(i, k) + static_cast<double>(k) * ramp_(i);
-      f_(off + k - 1) = f;
-      e_(off + k - 1) = pdt(cv, off + k - 1, y(i), y_sp(i)) - f;
+      const Eigen::Index row = off + k - 1;
+      const double f = o >= 0 ? profiles_.at(i, k) + corr[k] - corr0
+                              : profiles_.at(i, k) + static_cast<double>(k) * ramp;
+      f_(row) = f;
+      e_(row) = pdt(cv, row, y(i), y_sp(i)) - f;
     }
   }
 }

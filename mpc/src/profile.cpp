@@ -70,13 +70,6 @@ void PredictedProfiles::reset(const Eigen::Ref<const Eigen::VectorXd>& y) noexce
 
 void PredictedProfiles::add_correction(int i, double d) noexcept { bias_(i) += d; }
 
-double PredictedProfiles::at(int i, Eigen::Index k) const noexcept {
-  assert(k >= 0 && k <= read_limit_);
-  Eigen::Index r = head_ + k;
-  if (r >= length_) r -= length_;
-  return profile_(r, i) + bias_(i);
-}
-
 void PredictedProfiles::commit(const Eigen::Ref<const Eigen::VectorXd>& du) noexcept {
   const int n_mv = model_->n_mv();
   const Eigen::Index nm = model_->model_length();

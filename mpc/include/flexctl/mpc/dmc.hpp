@@ -72,7 +72,9 @@ class DmcController {
   /// Predicted output of CV i, k samples ahead (0 <= k <= min(max P + 1, Nm): the profiles'
   /// exact read window), from past moves and bias corrections (without the observer's change).
   /// @note Real-time safe.
-  [[nodiscard]] double predicted(int i, Eigen::Index k) const noexcept;
+  [[nodiscard]] double predicted(int i, Eigen::Index k) const noexcept {
+    return profiles_.at(i, k);
+  }
 
   /// Error vector s - f of the last `compute` (rows()), for the constrained solve.
   [[nodiscard]] const Eigen::VectorXd& error() const noexcept { return e_; }
@@ -95,8 +97,19 @@ class DmcController {
   std::vector<int> observed_;  // n_cv: observer output of each CV, -1 = bias (empty: none)
   Eigen::VectorXd r_;          // observer n_cv: y - move-only profile of the observed CVs
   Eigen::VectorXd bias_sum_;   // n_cv: sum of the biases folded into each observed profile
+  // pdt_value() with alpha^k and 1 + x precomputed; the expressions keep its evaluation order.
   [[nodiscard]] double pdt(const CvSpec& cv, Eigen::Index row, double y,
-                           double y_sp) const noexcept;
+                           double y_sp) const noexcept {
+    if (cv.pdt_alpha <= 0.0) return y_sp;
+    const double ak = pdt_ak_(row);
+    switch (cv.pdt_shape) {
+      case PdtShape::kFirstOrder:
+        return ak * y + (1.0 - ak) * y_sp;
+      case PdtShape::kCriticallyDamped:
+        return y_sp + (y - y_sp) * pdt_growth_(row) * ak;
+    }
+    return y_sp;
+  }
   [[nodiscard]] int observed(int i) const noexcept {
     return observed_.empty() ? -1 : observed_[static_cast<std::size_t>(i)];
   }

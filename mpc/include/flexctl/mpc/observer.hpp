@@ -87,6 +87,13 @@ class DisturbanceObserver {
   /// more than a look-up. NaN for an index out of range. @note Real-time safe.
   [[nodiscard]] double correction(int i, int k) const noexcept;
 
+  /// The corrections of CV i for k = 0..horizon(), contiguous: `corrections(i)[k]` equals
+  /// `correction(i, k)` for a valid index (no range check: 0 <= i < n_cv()). For the per-sample
+  /// loop over a horizon. @note Real-time safe.
+  [[nodiscard]] const double* corrections(int i) const noexcept {
+    return pred_.data() + static_cast<Eigen::Index>(i) * (horizon_ + 1);
+  }
+
   /// Time update after the move: z <- A z + B_m w, w <- w. @note Real-time safe.
   void advance() noexcept;
 

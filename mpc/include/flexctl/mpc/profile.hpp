@@ -6,6 +6,7 @@
 /// models of its MVs, the accumulated disturbance corrections and the tail rule beyond Nm.
 
 #include <Eigen/Core>
+#include <cassert>
 
 #include "flexctl/mpc/dmc_model.hpp"
 
@@ -43,7 +44,12 @@ class PredictedProfiles {
   void add_correction(int i, double d) noexcept;
 
   /// yhat_i(t + k | t - 1) for 0 <= k <= read_limit(). @note Real-time safe.
-  [[nodiscard]] double at(int i, Eigen::Index k) const noexcept;
+  [[nodiscard]] double at(int i, Eigen::Index k) const noexcept {
+    assert(k >= 0 && k <= read_limit_);
+    Eigen::Index r = head_ + k;
+    if (r >= length_) r -= length_;
+    return profile_(r, i) + bias_(i);
+  }
 
   /// Longest lead `at` accepts: min(max_i P_i + 1, Nm) [samples].
   [[nodiscard]] Eigen::Index read_limit() const noexcept { return read_limit_; }
