@@ -11,10 +11,6 @@ namespace flexctl::daemon {
 
 namespace {
 
-/// Realisation threshold for identified models: their pulse responses carry noise of about
-/// 1e-3 of their peak (DESIGN.md section 4, mpc/realization.hpp), which ERA must not realise.
-constexpr double kIdentifiedRealizationThreshold = 1e-3;
-
 std::string fmt(double v) {
   char buf[32];
   std::snprintf(buf, sizeof buf, "%.6g", v);
@@ -24,21 +20,19 @@ std::string fmt(double v) {
 }  // namespace
 
 mpc::AnalysisResult analyze_tuning(const config::Config& cfg, const hal::BeamModel& plant,
-                                   mpc::SchemeKind kind, const mpc::PlantStepModels& models,
-                                   bool identified_models) {
+                                   mpc::SchemeKind kind, const mpc::PlantStepModels& models) {
   mpc::ControllerParams params = cfg.controller;
   params.scheme = kind;
   const double ts = period_s(cfg);
   const hal::ZohPlant z = hal::discretise_zoh(plant.A(), plant.B(), ts);
   const mpc::DiscretePlant dp{z.Ad, z.Bd, plant.C()};
-  mpc::RealizationOptions options;
-  if (identified_models) options.relative_threshold = kIdentifiedRealizationThreshold;
-  return mpc::analyze(params, models, ts, dp, options);
+  const mpc::ObserverSetup observer = observer_setup(cfg, models);
+  return mpc::analyze(params, models, ts, dp, observer.realization, observer);
 }
 
 void check_stability(const config::Config& cfg, const hal::BeamModel& plant, mpc::SchemeKind kind,
-                     const mpc::PlantStepModels& models, bool force, bool identified_models) {
-  const mpc::AnalysisResult r = analyze_tuning(cfg, plant, kind, models, identified_models);
+                     const mpc::PlantStepModels& models, bool force) {
+  const mpc::AnalysisResult r = analyze_tuning(cfg, plant, kind, models);
   if (r.stable) {
     spdlog::debug("{}: predicted closed-loop spectral radius {:.6f}", mpc::to_string(kind),
                   r.spectral_radius);
@@ -49,7 +43,7 @@ void check_stability(const config::Config& cfg, const hal::BeamModel& plant, mpc
       "spectral radius " + fmt(r.spectral_radius) + " >= 1 (flexctl analyze --scheme " +
       std::string(mpc::to_string(kind)) +
       " shows the poles; look at controller.move_suppression, output_weight and the horizons)";
-  if (identified_models) {
+  if (models.identified) {
     // The analysed loop is then the realisation's, which fits noise into modes near Nyquist
     // that the FIR controller does not have (a 48 Hz pole at |p| = 1.002 on the identified
     // lab-rig model, while 120 s of simulation with the same model stays bounded): advisory.

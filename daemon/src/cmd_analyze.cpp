@@ -51,8 +51,10 @@ int cmd_analyze(const config::Config& cfg, const AnalyzeOptions& opt) {
   const hal::BeamModel plant(cfg.plant);
   const bool identified = !opt.model_path.empty();
   const mpc::PlantStepModels models = step_models_for(cfg, plant, opt.model_path);
-  const mpc::AnalysisResult r = analyze_tuning(cfg, plant, kind, models, identified);
+  const mpc::AnalysisResult r = analyze_tuning(cfg, plant, kind, models);
   const char* configured = correction_name(cfg.controller.correction);
+  // The slope correction's ramp filter is not in the loop; it is analysed with the bias.
+  const char* modelled = r.observers > 0 ? "observer" : "bias";
 
   if (opt.json) {
     JsonWriter j;
@@ -60,7 +62,9 @@ int cmd_analyze(const config::Config& cfg, const AnalyzeOptions& opt) {
     j.key("model").value(identified ? opt.model_path : std::string("exact"));
     j.key("stable").value(r.stable).key("spectral_radius").value(r.spectral_radius);
     j.key("exact_models").value(r.exact_models);
-    j.key("correction_modelled").value("bias").key("correction_configured").value(configured);
+    j.key("correction_modelled").value(modelled).key("correction_configured").value(configured);
+    j.key("observers").value(static_cast<long long>(r.observers));
+    j.key("estimator_spectral_radius").value(r.estimator_spectral_radius);
     auto poles = [&](const char* name, const std::vector<std::complex<double>>& ps) {
       j.key(name).begin_array();
       for (const auto& p : ps) {
@@ -86,6 +90,12 @@ int cmd_analyze(const config::Config& cfg, const AnalyzeOptions& opt) {
   std::printf("%-28s %s (spectral radius %.6f%s)\n", "closed loop",
               r.stable ? "stable" : "UNSTABLE", r.spectral_radius,
               r.exact_models ? ", nominal poles of the exact models" : "");
+  std::printf("%-28s %s", "correction in the loop", modelled);
+  if (r.observers > 0) {
+    std::printf(" (%d controller(s), estimator spectral radius %.6f)", r.observers,
+                r.estimator_spectral_radius);
+  }
+  std::printf("\n");
   print_mode("dominant vibration", r.dominant_vibration);
   print_mode("least damped vibration", r.vibration);
   // With exact models the full spectrum also holds the open-loop plant poles (the rigid z = 1
@@ -104,11 +114,10 @@ int cmd_analyze(const config::Config& cfg, const AnalyzeOptions& opt) {
         "modes near Nyquist can sit on the unit circle where the FIR controller has none; "
         "confirm with flexctl simulate --model\n");
   }
-  if (cfg.controller.correction != mpc::Correction::kBias) {
+  if (cfg.controller.correction == mpc::Correction::kSlope) {
     std::printf(
-        "note: the analysis models the bias correction of Eqs. 30-31; the configured %s "
-        "correction's filter is not part of this loop\n",
-        configured);
+        "note: the slope correction's ramp filter is not part of this loop; it is analysed "
+        "with the bias correction of Eqs. 30-31\n");
   }
   // A report, not a run: the verdict is in the output (and in "stable" with --json).
   return kExitOk;

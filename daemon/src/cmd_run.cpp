@@ -79,7 +79,7 @@ int cmd_run(const config::Config& cfg, const RunCommandOptions& opt) {
   const double ts = period_s(cfg);
   const mpc::PlantStepModels models = step_models_for(cfg, plant, opt.model_path);
   // Before anything touches the DAQ: an unstable tuning is refused (exit 2) unless forced.
-  check_stability(cfg, plant, kind, models, opt.force, !opt.model_path.empty());
+  check_stability(cfg, plant, kind, models, opt.force);
   std::unique_ptr<mpc::Scheme> scheme = build_scheme(cfg, kind, models);
   std::unique_ptr<hal::Daq> daq = make_daq(cfg, plant, true);
 

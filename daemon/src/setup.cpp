@@ -105,6 +105,7 @@ mpc::PlantStepModels step_models_for(const config::Config& cfg, const hal::BeamM
           mpc::StepModel(m.coefficients().head(length), integrating);
     }
   }
+  out.identified = true;
   const Eigen::Index file_length = file.models.pair[0][0].length();
   if (file_length > length) {
     spdlog::info("{}: using the first {} of {} coefficients per pair (controller.model_length_s)",
@@ -117,18 +118,26 @@ mpc::PlantStepModels step_models_for(const config::Config& cfg, const hal::BeamM
   return out;
 }
 
+mpc::ObserverSetup observer_setup(const config::Config& cfg, const mpc::PlantStepModels& models,
+                                  mpc::RealizationCache* realizations) noexcept {
+  mpc::ObserverSetup observer;
+  observer.realizations = realizations;
+  if (models.identified)
+    observer.realization.relative_threshold = mpc::kIdentifiedRelativeThreshold;
+  const hal::AnalogChannel& pot = cfg.daq.theta_in;
+  observer.adc_lsb_v =
+      cfg.daq.ideal ? 0.0 : (pot.max_v - pot.min_v) / std::ldexp(1.0, cfg.daq.resolution_bits);
+  return observer;
+}
+
 std::unique_ptr<mpc::Scheme> build_scheme(const config::Config& cfg, mpc::SchemeKind kind,
                                           const mpc::PlantStepModels& models,
                                           mpc::RealizationCache* realizations) {
   mpc::ControllerParams params = cfg.controller;
   params.scheme = kind;
-  mpc::ObserverSetup observer;
-  observer.realizations = realizations;
-  const hal::AnalogChannel& pot = cfg.daq.theta_in;
-  observer.adc_lsb_v =
-      cfg.daq.ideal ? 0.0 : (pot.max_v - pot.min_v) / std::ldexp(1.0, cfg.daq.resolution_bits);
-  std::unique_ptr<mpc::Scheme> scheme = mpc::make_scheme(
-      params, models, period_s(cfg), theta_setpoint_v(cfg), rig_limits(cfg), observer);
+  std::unique_ptr<mpc::Scheme> scheme =
+      mpc::make_scheme(params, models, period_s(cfg), theta_setpoint_v(cfg), rig_limits(cfg),
+                       observer_setup(cfg, models, realizations));
   // Above ~1e10 the gain loses digits to the LDLT solve; say so before the loop runs on it.
   constexpr double kIllConditioned = 1e10;
   const double cond = scheme->hessian_condition();

@@ -115,7 +115,8 @@ VibrationMode pole_mode(std::complex<double> p, double ts_s) noexcept {
 
 ClosedLoop build_closed_loop(const ControllerParams& params, const PlantStepModels& models,
                              double ts_s, const DiscretePlant& plant,
-                             const std::vector<Realization>& realizations) {
+                             const std::vector<Realization>& realizations,
+                             const std::vector<ControllerObserver>& observers) {
   const std::vector<SchemeController> ctrls = scheme_controllers(params.scheme);
   const std::vector<DmcModel> dms = build_scheme_models(params, models, ts_s);
   const Eigen::Index np = plant.A.rows();
@@ -132,6 +133,14 @@ ClosedLoop build_closed_loop(const ControllerParams& params, const PlantStepMode
                                 " has " + std::to_string(ctrls.size()) + " controllers but " +
                                 std::to_string(realizations.size()) + " realisations were given");
   }
+  if (!observers.empty() && observers.size() != ctrls.size()) {
+    throw std::invalid_argument("analyze: scheme " + std::string(to_string(params.scheme)) +
+                                " has " + std::to_string(ctrls.size()) + " controllers but " +
+                                std::to_string(observers.size()) + " observer entries were given");
+  }
+  auto observer_of = [&](std::size_t c) -> const DisturbanceObserver* {
+    return observers.empty() ? nullptr : observers[c].observer.get();
+  };
   ClosedLoop L;
   L.plant_states = np;
   std::array<int, 2> pos{-1, -1};
@@ -160,6 +169,21 @@ ClosedLoop build_closed_loop(const ControllerParams& params, const PlantStepMode
     }
     L.model_offset.push_back(N);
     N += r.order();
+  }
+  for (std::size_t c = 0; c < ctrls.size(); ++c) {
+    const DisturbanceObserver* o = observer_of(c);
+    if (o == nullptr) {
+      L.observer_offset.push_back(-1);
+      continue;
+    }
+    if (observers[c].observed_cvs.size() != ctrls[c].cvs.size()) {
+      throw std::invalid_argument("analyze: observer of controller " + std::to_string(c) +
+                                  " maps " + std::to_string(observers[c].observed_cvs.size()) +
+                                  " CVs, the controller has " +
+                                  std::to_string(ctrls[c].cvs.size()));
+    }
+    L.observer_offset.push_back(N);
+    N += o->augmented_a().rows();
   }
   L.u_offset = N;
   N += nd;
@@ -209,6 +233,27 @@ ClosedLoop build_closed_loop(const ControllerParams& params, const PlantStepMode
     U.middleCols(L.model_offset[c], n) += TcT * Gh;
     U.middleCols(L.u_offset, nd) += TcT * Gu;
     V += TcT * Gsp;
+    if (const DisturbanceObserver* o = observer_of(c)) {
+      // x(t|t) = Kx x_o + M r with r = Ro X; the observed rows of f gain Delta x(t|t).
+      const Eigen::MatrixXd& F = o->prediction_matrix();
+      const Eigen::Index na = o->augmented_a().rows();
+      const auto h1 = static_cast<Eigen::Index>(o->horizon()) + 1;
+      Eigen::MatrixXd Ro = Eigen::MatrixXd::Zero(o->n_cv(), N);
+      Eigen::MatrixXd Delta = Eigen::MatrixXd::Zero(rows, na);
+      for (int i = 0; i < dm.n_cv(); ++i) {
+        const int oi = observers[c].observed_cvs[static_cast<std::size_t>(i)];
+        if (oi < 0) continue;
+        Ro.row(oi).head(np) = plant.C.row(ctrl.cvs[static_cast<std::size_t>(i)]);
+        Ro.row(oi).segment(L.model_offset[c], n) = -r.C.row(i);
+        for (int k = 1; k <= dm.cv(i).prediction_horizon; ++k) {
+          Delta.row(dm.row_offset(i) + k - 1) = F.row(oi * h1 + k) - F.row(oi * h1);
+        }
+      }
+      const Eigen::MatrixXd Kx = Eigen::MatrixXd::Identity(na, na) - o->gain() * o->augmented_c();
+      const Eigen::MatrixXd KD = TcT * K1 * Delta;
+      U -= KD * o->gain() * Ro;
+      U.middleCols(L.observer_offset[c], na) -= KD * Kx;
+    }
   }
 
   // X+ = A0 X + Bu u.
@@ -226,6 +271,24 @@ ClosedLoop build_closed_loop(const ControllerParams& params, const PlantStepMode
           r.B.col(static_cast<Eigen::Index>(j));
     }
   }
+  for (std::size_t c = 0; c < ctrls.size(); ++c) {
+    const DisturbanceObserver* o = observer_of(c);
+    if (o == nullptr) continue;
+    // x_o+ = Aa x(t|t): the known moves are already in the profile, so u does not drive it.
+    const Eigen::MatrixXd& Aa = o->augmented_a();
+    const Eigen::Index na = Aa.rows();
+    const Eigen::Index n = realizations[c].order();
+    const Eigen::Index off = L.observer_offset[c];
+    const Eigen::MatrixXd AM = Aa * o->gain();
+    A0.block(off, off, na, na) = Aa - AM * o->augmented_c();
+    for (std::size_t i = 0; i < ctrls[c].cvs.size(); ++i) {
+      const int oi = observers[c].observed_cvs[i];
+      if (oi < 0) continue;
+      A0.block(off, 0, na, np) += AM.col(oi) * plant.C.row(ctrls[c].cvs[i]);
+      A0.block(off, L.model_offset[c], na, n) -=
+          AM.col(oi) * realizations[c].C.row(static_cast<Eigen::Index>(i));
+    }
+  }
   Bu.bottomRows(nd).setIdentity();
   L.A = A0 + Bu * U;
   L.B = Bu * V;
@@ -241,25 +304,39 @@ ClosedLoop build_closed_loop(const ControllerParams& params, const PlantStepMode
 }
 
 AnalysisResult analyze(const ControllerParams& params, const PlantStepModels& models, double ts_s,
-                       const DiscretePlant& plant, const RealizationOptions& options) {
+                       const DiscretePlant& plant, const RealizationOptions& options,
+                       const ObserverSetup& observer) {
   const std::vector<DmcModel> dms = build_scheme_models(params, models, ts_s);
   std::vector<Realization> rs;
   rs.reserve(dms.size());
   for (const DmcModel& dm : dms) rs.push_back(realize(dm, ts_s, options));
-  return analyze(params, models, ts_s, plant, std::move(rs));
+  return analyze(params, models, ts_s, plant, std::move(rs), observer);
 }
 
 AnalysisResult analyze(const ControllerParams& params, const PlantStepModels& models, double ts_s,
-                       const DiscretePlant& plant, std::vector<Realization> realizations) {
+                       const DiscretePlant& plant, std::vector<Realization> realizations,
+                       const ObserverSetup& observer) {
   AnalysisResult res;
-  res.loop = build_closed_loop(params, models, ts_s, plant, realizations);
+  const std::vector<SchemeController> ctrls = scheme_controllers(params.scheme);
+  std::vector<ControllerObserver> observers;
+  if (params.correction == Correction::kObserver) {
+    const std::vector<DmcModel> dms = build_scheme_models(params, models, ts_s);
+    for (std::size_t c = 0; c < ctrls.size(); ++c) {
+      observers.push_back(make_controller_observer(params, ctrls[c], dms[c], ts_s, observer));
+      if (const DisturbanceObserver* o = observers.back().observer.get()) {
+        ++res.observers;
+        res.estimator_spectral_radius =
+            std::max(res.estimator_spectral_radius, o->estimator_spectral_radius());
+      }
+    }
+  }
+  res.loop = build_closed_loop(params, models, ts_s, plant, realizations, observers);
   const ClosedLoop& L = res.loop;
   const Eigen::Index N = L.A.rows();
   const Eigen::Index np = L.plant_states;
-  const std::vector<SchemeController> ctrls = scheme_controllers(params.scheme);
   res.poles = sorted_eigenvalues(L.A);
 
-  // Nominal loop on e = x - sum_c M_c xh_c = 0.
+  // Nominal loop on e = x - sum_c M_c xh_c = 0 (observer estimates and u_prev free).
   const Eigen::Index nr = N - np;
   Eigen::MatrixXd T = Eigen::MatrixXd::Zero(N, nr);
   T.bottomRows(nr).setIdentity();
@@ -273,23 +350,78 @@ AnalysisResult analyze(const ControllerParams& params, const PlantStepModels& mo
   res.exact_models = res.embedding_residual < kEmbeddingTolerance;
 
   // The model integrator states: exact eigenvectors with eigenvalue 1 (rigid-body offset).
-  std::vector<Eigen::Index> keep;
+  // Without an observer each is a unit column of Acl; with one, the observer integrator with
+  // the same output absorbs the offset of r, and the vector carries that state too.
   const double scale = std::max(1.0, L.A.cwiseAbs().maxCoeff());
-  for (Eigen::Index s = 0; s < N; ++s) {
-    bool offset = false;
-    for (std::size_t c = 0; c < realizations.size(); ++c) {
-      const Realization& r = realizations[c];
-      const Eigen::Index first = L.model_offset[c] + r.era_order();
-      if (s >= first && s < L.model_offset[c] + r.order()) {
-        Eigen::VectorXd d = L.A.col(s);
-        d(s) -= 1.0;
-        offset = d.cwiseAbs().maxCoeff() <= kUnitColumnTolerance * scale;
+  std::vector<Eigen::VectorXd> offsets;
+  bool all_unit = true;
+  for (std::size_t c = 0; c < realizations.size(); ++c) {
+    const Realization& r = realizations[c];
+    const DisturbanceObserver* o = observers.empty() ? nullptr : observers[c].observer.get();
+    // Integrator states of the observer's z: unit columns of its augmented A.
+    std::vector<Eigen::Index> obs_int;
+    if (o != nullptr) {
+      const Eigen::MatrixXd& Aa = o->augmented_a();
+      const Eigen::Index nz = Aa.rows() - (o->has_disturbance() ? 1 : 0);
+      for (Eigen::Index j = 0; j < nz; ++j) {
+        Eigen::VectorXd d = Aa.col(j);
+        d(j) -= 1.0;
+        if (d.cwiseAbs().maxCoeff() <= kUnitColumnTolerance * scale) obs_int.push_back(j);
       }
     }
-    if (!offset) keep.push_back(s);
+    for (Eigen::Index q = r.era_order(); q < r.order(); ++q) {
+      Eigen::VectorXd v = Eigen::VectorXd::Zero(N);
+      v(L.model_offset[c] + q) = 1.0;
+      if (o != nullptr && !obs_int.empty()) {
+        // Ca_int alpha = dr / d xh_q, so that the innovation r - Ca x_o does not change.
+        const Eigen::MatrixXd& Ca = o->augmented_c();
+        Eigen::MatrixXd Ci(Ca.rows(), static_cast<Eigen::Index>(obs_int.size()));
+        for (std::size_t j = 0; j < obs_int.size(); ++j) {
+          Ci.col(static_cast<Eigen::Index>(j)) = Ca.col(obs_int[j]);
+        }
+        Eigen::VectorXd dr = Eigen::VectorXd::Zero(Ca.rows());
+        for (std::size_t i = 0; i < ctrls[c].cvs.size(); ++i) {
+          const int oi = observers[c].observed_cvs[i];
+          if (oi >= 0) dr(oi) = -r.C(static_cast<Eigen::Index>(i), q);
+        }
+        const Eigen::VectorXd alpha = Ci.colPivHouseholderQr().solve(dr);
+        for (std::size_t j = 0; j < obs_int.size(); ++j) {
+          v(L.observer_offset[c] + obs_int[j]) = alpha(static_cast<Eigen::Index>(j));
+        }
+      }
+      // Only a verified eigenvector is taken out.
+      if ((L.A * v - v).cwiseAbs().maxCoeff() <= kUnitColumnTolerance * scale * v.norm()) {
+        all_unit = all_unit && v.cwiseAbs().sum() == 1.0;
+        offsets.push_back(v);
+      }
+    }
   }
-  const Eigen::MatrixXd Aq = L.A(keep, keep);
-  const std::vector<std::complex<double>> quotient = sorted_eigenvalues(Aq);
+  std::vector<std::complex<double>> quotient;
+  if (all_unit) {
+    // Delete the row and column of each offset state: exact.
+    std::vector<bool> drop(static_cast<std::size_t>(N), false);
+    for (const Eigen::VectorXd& v : offsets) {
+      Eigen::Index s = 0;
+      v.cwiseAbs().maxCoeff(&s);
+      drop[static_cast<std::size_t>(s)] = true;
+    }
+    std::vector<Eigen::Index> keep;
+    for (Eigen::Index s = 0; s < N; ++s) {
+      if (!drop[static_cast<std::size_t>(s)]) keep.push_back(s);
+    }
+    quotient = sorted_eigenvalues(L.A(keep, keep));
+  } else {
+    // span(V) is invariant (A V = V), so with Q = [Q1 Q2] orthonormal and range(Q1) = span(V),
+    // Q^T A Q is block upper triangular and Q2^T A Q2 holds the rest of the spectrum.
+    Eigen::MatrixXd Vm(N, static_cast<Eigen::Index>(offsets.size()));
+    for (std::size_t j = 0; j < offsets.size(); ++j) {
+      Vm.col(static_cast<Eigen::Index>(j)) = offsets[j];
+    }
+    const Eigen::HouseholderQR<Eigen::MatrixXd> qr(Vm);
+    const Eigen::MatrixXd Q = qr.householderQ();
+    const Eigen::MatrixXd Q2 = Q.rightCols(N - Vm.cols());
+    quotient = sorted_eigenvalues(Q2.transpose() * L.A * Q2);
+  }
 
   if (res.exact_models) {
     const Eigen::MatrixXd Ared = L.A.bottomRows(nr) * T;

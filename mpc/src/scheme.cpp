@@ -274,6 +274,38 @@ std::vector<DmcModel> build_scheme_models(const ControllerParams& params,
   return out;
 }
 
+ControllerObserver make_controller_observer(const ControllerParams& params,
+                                            const SchemeController& ctrl, const DmcModel& model,
+                                            double ts_s, const ObserverSetup& setup) {
+  ControllerObserver out;
+  const bool drives_motor = std::find(ctrl.mvs.begin(), ctrl.mvs.end(), kMotor) != ctrl.mvs.end();
+  if (params.correction != Correction::kObserver || !drives_motor) return out;
+  // Only the integrating angle needs an offset-free correction (a constant v_m disturbance is a
+  // ramp there, and nothing at steady state on the vibration CV). A vibration CV in the same
+  // controller keeps the bias: what the other controller's v_p does to it is not in this
+  // controller's models and would otherwise be explained as v_m disturbance.
+  const auto theta_cv =
+      static_cast<int>(std::find(ctrl.cvs.begin(), ctrl.cvs.end(), kTheta) - ctrl.cvs.begin());
+  out.observed_cvs.assign(ctrl.cvs.size(), -1);
+  out.observed_cvs[static_cast<std::size_t>(theta_cv)] = 0;
+  ObserverParams op;
+  op.disturbance_mv =
+      static_cast<int>(std::find(ctrl.mvs.begin(), ctrl.mvs.end(), kMotor) - ctrl.mvs.begin());
+  // Offset-free tracking is the point of choosing the observer: refuse rather than drop it.
+  op.require_disturbance = true;
+  op.disturbance_noise_v = params.observer.disturbance_noise_v;
+  op.input_noise_v = params.observer.input_noise_v;
+  op.sensor_noise_v = {params.observer.sensor_noise_v};
+  op.adc_lsb_v = setup.adc_lsb_v;
+  const std::vector<std::vector<StepModel>> theta_models{model.cv(theta_cv).models};
+  const Realization r = setup.realizations != nullptr
+                            ? setup.realizations->get(theta_models, ts_s, setup.realization)
+                            : realize(theta_models, ts_s, setup.realization);
+  out.observer =
+      std::make_unique<DisturbanceObserver>(r, model.cv(theta_cv).prediction_horizon, op);
+  return out;
+}
+
 std::unique_ptr<Scheme> make_scheme(const ControllerParams& params, const PlantStepModels& models,
                                     double ts_s, double theta_sp_v, const RigLimits& rig,
                                     const ObserverSetup& observer) {
@@ -292,33 +324,11 @@ std::unique_ptr<Scheme> make_scheme(const ControllerParams& params, const PlantS
     l.model = std::make_unique<DmcModel>(std::move(dms[c]));
     l.cvs = ctrls[c].cvs;
     l.mvs = ctrls[c].mvs;
-    const bool drives_motor = std::find(l.mvs.begin(), l.mvs.end(), kMotor) != l.mvs.end();
-    if (params.correction == Correction::kObserver && drives_motor) {
-      // Only the integrating angle needs an offset-free correction (a constant v_m disturbance
-      // is a ramp there, and nothing at steady state on the vibration CV). A vibration CV in the
-      // same controller keeps the bias: what the other controller's v_p does to it is not in
-      // this controller's models and would otherwise be explained as v_m disturbance.
-      const auto theta_cv =
-          static_cast<int>(std::find(l.cvs.begin(), l.cvs.end(), kTheta) - l.cvs.begin());
-      std::vector<int> observed(l.cvs.size(), -1);
-      observed[static_cast<std::size_t>(theta_cv)] = 0;
-      ObserverParams op;
-      op.disturbance_mv =
-          static_cast<int>(std::find(l.mvs.begin(), l.mvs.end(), kMotor) - l.mvs.begin());
-      // Offset-free tracking is the point of choosing the observer: refuse rather than drop it.
-      op.require_disturbance = true;
-      op.disturbance_noise_v = params.observer.disturbance_noise_v;
-      op.input_noise_v = params.observer.input_noise_v;
-      op.sensor_noise_v = {params.observer.sensor_noise_v};
-      op.adc_lsb_v = observer.adc_lsb_v;
-      const std::vector<std::vector<StepModel>> theta_models{l.model->cv(theta_cv).models};
-      const Realization r =
-          observer.realizations != nullptr
-              ? observer.realizations->get(theta_models, ts_s, observer.realization)
-              : realize(theta_models, ts_s, observer.realization);
-      l.observer =
-          std::make_unique<DisturbanceObserver>(r, l.model->cv(theta_cv).prediction_horizon, op);
-      l.controller = std::make_unique<DmcController>(*l.model, *l.observer, std::move(observed));
+    ControllerObserver co = make_controller_observer(params, ctrls[c], *l.model, ts_s, observer);
+    if (co.observer) {
+      l.observer = std::move(co.observer);
+      l.controller =
+          std::make_unique<DmcController>(*l.model, *l.observer, std::move(co.observed_cvs));
     } else {
       const Correction corr =
           params.correction == Correction::kObserver ? Correction::kBias : params.correction;

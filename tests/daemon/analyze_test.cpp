@@ -121,6 +121,12 @@ TEST(StabilityGate, AnalyzeJsonReportsTheVerdictAndTheDominantVibration) {
   EXPECT_NE(good.out.find("\"stable\":true"), std::string::npos) << good.out;
   EXPECT_NE(good.out.find("\"vibration\":{\"freq_hz\":"), std::string::npos) << good.out;
   EXPECT_NE(good.out.find("\"poles\":[{\"re\":"), std::string::npos) << good.out;
+  // lab-rig (the default preset) ships the observer correction, and it is the loop analysed.
+  EXPECT_NE(good.out.find("\"correction_modelled\":\"observer\""), std::string::npos) << good.out;
+  EXPECT_NE(good.out.find("\"observers\":1"), std::string::npos) << good.out;
+  const Result bias = run("analyze --json --scheme MP --preset paper-simulation");
+  EXPECT_NE(bias.out.find("\"correction_modelled\":\"bias\""), std::string::npos) << bias.out;
+  EXPECT_NE(bias.out.find("\"observers\":0"), std::string::npos) << bias.out;
 }
 
 // `simulate --out` writes the paper-style figures (Figs. 6-13) through tools/plot_simulation.py;

@@ -9,6 +9,7 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Eigenvalues>
+#include <algorithm>
 #include <cmath>
 #include <complex>
 #include <map>
@@ -16,6 +17,7 @@
 #include <numbers>
 #include <stdexcept>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "flexctl/hal/beam_model.hpp"
@@ -159,6 +161,21 @@ constexpr double kEquivalenceTolerance = 1e-9;
 // 6 s: the whole rotation transient, and t + P stays below Nm so the FIR tail rule is unused.
 constexpr int kEquivalenceSamples = 600;
 
+/// The FIR scheme's and the linear loop's outputs and inputs agree at every sample to
+/// kEquivalenceTolerance of their peaks, and a real transient ran (the arm turned).
+void expect_equal_runs(const Trajectory& fir, const Trajectory& lin, double theta_sp_v,
+                       std::string_view what) {
+  const double ys = max_abs(fir.y, 0, fir.y.size());
+  const double us = max_abs(fir.u, 0, fir.u.size());
+  for (std::size_t t = 0; t < fir.y.size(); ++t) {
+    ASSERT_LT((fir.y[t] - lin.y[t]).cwiseAbs().maxCoeff(), kEquivalenceTolerance * ys)
+        << what << " y at sample " << t;
+    ASSERT_LT((fir.u[t] - lin.u[t]).cwiseAbs().maxCoeff(), kEquivalenceTolerance * us)
+        << what << " u at sample " << t;
+  }
+  EXPECT_GT(fir.y.back()(0), 0.5 * theta_sp_v) << what;
+}
+
 TEST_F(AnalysisTest, ClosedLoopEqualsTheFirSchemeForEveryScheme) {
   for (const SchemeKind kind : kAllSchemes) {
     const std::vector<Realization>& rs = defaults(kind).realizations;
@@ -168,16 +185,7 @@ TEST_F(AnalysisTest, ClosedLoopEqualsTheFirSchemeForEveryScheme) {
     const Trajectory fir =
         simulate_scheme(p, rm, *plant_, theta_sp_v(), kEquivalenceSamples, beam_->tip_row());
     const Trajectory lin = simulate_loop(a.loop, theta_sp_v(), kEquivalenceSamples);
-    const double ys = max_abs(fir.y, 0, fir.y.size());
-    const double us = max_abs(fir.u, 0, fir.u.size());
-    for (std::size_t t = 0; t < fir.y.size(); ++t) {
-      ASSERT_LT((fir.y[t] - lin.y[t]).cwiseAbs().maxCoeff(), kEquivalenceTolerance * ys)
-          << to_string(kind) << " y at sample " << t;
-      ASSERT_LT((fir.u[t] - lin.u[t]).cwiseAbs().maxCoeff(), kEquivalenceTolerance * us)
-          << to_string(kind) << " u at sample " << t;
-    }
-    // A real transient was compared (the arm turns, the moves are not all zero).
-    EXPECT_GT(fir.y.back()(0), 0.5 * theta_sp_v()) << to_string(kind);
+    expect_equal_runs(fir, lin, theta_sp_v(), to_string(kind));
   }
 }
 
@@ -196,11 +204,71 @@ TEST_F(AnalysisTest, ClosedLoopEqualsTheFirSchemeOnAMismatchedPlant) {
   const Trajectory fir = simulate_scheme(params_for(kind), rm, plant, theta_sp_v(),
                                          kEquivalenceSamples, other.tip_row());
   const Trajectory lin = simulate_loop(a.loop, theta_sp_v(), kEquivalenceSamples);
-  const double ys = max_abs(fir.y, 0, fir.y.size());
-  const double us = max_abs(fir.u, 0, fir.u.size());
-  for (std::size_t t = 0; t < fir.y.size(); ++t) {
-    ASSERT_LT((fir.y[t] - lin.y[t]).cwiseAbs().maxCoeff(), kEquivalenceTolerance * ys) << t;
-    ASSERT_LT((fir.u[t] - lin.u[t]).cwiseAbs().maxCoeff(), kEquivalenceTolerance * us) << t;
+  expect_equal_runs(fir, lin, theta_sp_v(), "MP on the mismatched plant");
+}
+
+/// Same count, and each pole of `got` within tol of a distinct pole of `want` (greedy nearest).
+void expect_same_spectrum(const std::vector<std::complex<double>>& got,
+                          const std::vector<std::complex<double>>& want, double tol,
+                          std::string_view what) {
+  ASSERT_EQ(want.size(), got.size()) << what;
+  std::vector<bool> used(want.size(), false);
+  for (const std::complex<double>& p : got) {
+    double best = 1e300;
+    std::size_t at = 0;
+    for (std::size_t j = 0; j < want.size(); ++j) {
+      if (!used[j] && std::abs(p - want[j]) < best) {
+        best = std::abs(p - want[j]);
+        at = j;
+      }
+    }
+    used[at] = true;
+    EXPECT_LT(best, tol) << what << " pole " << p;
+  }
+}
+
+ControllerParams observer_params(SchemeKind kind) {
+  ControllerParams p = params_for(kind);
+  p.correction = Correction::kObserver;
+  return p;
+}
+
+TEST_F(AnalysisTest, ClosedLoopWithTheObserverEqualsTheFirSchemeOnExactAndMismatchedPlants) {
+  // On the exact plant the observer's input r = y - p0 stays 0 and the loop is the bias loop; on
+  // a heavier, better damped plant r carries the mismatch, and the filter, its gain and its
+  // corrections over the horizon are all in the loop.
+  hal::PlantParams pp;
+  pp.hub.inertia_kg_m2 *= 1.2;
+  pp.modal_damping = 0.02;
+  const hal::BeamModel other(pp);
+  const DiscretePlant mismatched = discrete(other);
+  for (const SchemeKind kind : kAllSchemes) {
+    const std::vector<Realization>& rs = defaults(kind).realizations;
+    const PlantStepModels rm = models_from(rs, kind, *models_);
+    const ControllerParams p = observer_params(kind);
+    for (const DiscretePlant* plant : {static_cast<const DiscretePlant*>(plant_), &mismatched}) {
+      const AnalysisResult a = analyze(p, rm, kTs, *plant, rs);
+      // Every motor-driving controller has an observer: one per scheme.
+      EXPECT_EQ(a.observers, 1) << to_string(kind);
+      const Trajectory fir = simulate_scheme(p, rm, *plant, theta_sp_v(), kEquivalenceSamples,
+                                             plant == plant_ ? beam_->tip_row() : other.tip_row());
+      const Trajectory lin = simulate_loop(a.loop, theta_sp_v(), kEquivalenceSamples);
+      expect_equal_runs(fir, lin, theta_sp_v(), to_string(kind));
+      const double us = max_abs(fir.u, 0, fir.u.size());
+      if (plant == &mismatched) {
+        // The observer changes the moves there (otherwise this would test the bias loop again).
+        const Trajectory bias = simulate_scheme(params_for(kind), rm, *plant, theta_sp_v(),
+                                                kEquivalenceSamples, other.tip_row());
+        double diff = 0.0;
+        for (std::size_t t = 0; t < fir.u.size(); ++t) {
+          diff = std::max(diff, (fir.u[t] - bias.u[t]).cwiseAbs().maxCoeff());
+        }
+        EXPECT_GT(diff, 1e-6 * us) << to_string(kind);
+        // The rigid-body offset (model and observer integrators together) is left out.
+        EXPECT_NEAR(std::abs(a.poles.front() - 1.0), 0.0, kStabilityMargin) << to_string(kind);
+        EXPECT_TRUE(a.stable) << to_string(kind) << " radius " << a.spectral_radius;
+      }
+    }
   }
 }
 
@@ -218,23 +286,42 @@ TEST_F(AnalysisTest, ExactModelsSplitTheSpectrumIntoPlantPolesAndNominalPoles) {
     ASSERT_TRUE(a.exact_models) << to_string(kind) << " residual " << a.embedding_residual;
     std::vector<std::complex<double>> want(a.nominal_poles);
     for (Eigen::Index i = 0; i < plant_poles.size(); ++i) want.push_back(plant_poles(i));
-    ASSERT_EQ(want.size(), a.poles.size()) << to_string(kind);
-    std::vector<bool> used(want.size(), false);
-    for (const std::complex<double>& p : a.poles) {
-      double best = 1e300;
-      std::size_t at = 0;
-      for (std::size_t j = 0; j < want.size(); ++j) {
-        if (!used[j] && std::abs(p - want[j]) < best) {
-          best = std::abs(p - want[j]);
-          at = j;
-        }
-      }
-      used[at] = true;
-      EXPECT_LT(best, kSpectrumTolerance) << to_string(kind) << " pole " << p;
-    }
+    expect_same_spectrum(a.poles, want, kSpectrumTolerance, to_string(kind));
     // The rigid angle: the full loop keeps an eigenvalue at 1 (the model's absolute angle),
     // which does not count against stability.
     EXPECT_NEAR(std::abs(a.poles.front() - 1.0), 0.0, kStabilityMargin) << to_string(kind);
+  }
+}
+
+// The estimator has the beam modes no controller moves, which the nominal loop has too: those
+// double poles split like the square root of the embedding residual (~1e-8): observed 1.3e-4.
+constexpr double kDoublePoleTolerance = 1e-3;
+
+TEST_F(AnalysisTest, ObserverAddsOnlyItsEstimatorPolesToTheNominalSpectrumOfExactModels) {
+  for (const SchemeKind kind : kAllSchemes) {
+    const AnalysisResult& bias = defaults(kind);
+    const AnalysisResult obs =
+        analyze(observer_params(kind), *models_, kTs, *plant_, bias.realizations);
+    ASSERT_TRUE(obs.exact_models) << to_string(kind);
+    // An independent construction of the estimator: the same observer as make_scheme builds.
+    const std::vector<SchemeController> ctrls = scheme_controllers(kind);
+    const std::vector<DmcModel> dms = build_scheme_models(observer_params(kind), *models_, kTs);
+    std::vector<std::complex<double>> want(bias.nominal_poles);
+    for (std::size_t c = 0; c < ctrls.size(); ++c) {
+      const ControllerObserver co =
+          make_controller_observer(observer_params(kind), ctrls[c], dms[c], kTs, {});
+      if (!co.observer) continue;
+      const DisturbanceObserver& o = *co.observer;
+      const Eigen::MatrixXd est =
+          o.augmented_a() - o.augmented_a() * o.gain() * o.augmented_c();  // A - L C, L = A M
+      const Eigen::VectorXcd ev = Eigen::EigenSolver<Eigen::MatrixXd>(est, false).eigenvalues();
+      for (Eigen::Index i = 0; i < ev.size(); ++i) want.push_back(ev(i));
+      EXPECT_NEAR(o.estimator_spectral_radius(), obs.estimator_spectral_radius, 1e-12);
+    }
+    expect_same_spectrum(obs.nominal_poles, want, kDoublePoleTolerance, to_string(kind));
+    EXPECT_NEAR(obs.spectral_radius, std::max(bias.spectral_radius, obs.estimator_spectral_radius),
+                kSpectrumTolerance)
+        << to_string(kind);
   }
 }
 

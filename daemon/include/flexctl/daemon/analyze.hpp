@@ -13,15 +13,14 @@
 
 namespace flexctl::daemon {
 
-/// The unconstrained DMC loop of `kind` (the paper's bias correction, see mpc/analysis.hpp) with
-/// the controllers built from `models` on the ZOH of `plant` at the loop period.
-/// `identified_models`: the models came from a model file, so the realisation threshold sits
-/// above their noise floor instead of at the exact models' 1e-8. Not real-time safe.
+/// The unconstrained DMC loop of `kind` with the configured correction (the bias of Eqs. 30-31,
+/// or the observers `build_scheme` gives the scheme; see mpc/analysis.hpp) and the controllers
+/// built from `models` on the ZOH of `plant` at the loop period. Identified models
+/// (`models.identified`) are realised above their noise floor. Not real-time safe.
 /// @throws std::invalid_argument on a model set that does not fit the configuration.
 [[nodiscard]] mpc::AnalysisResult analyze_tuning(const config::Config& cfg,
                                                  const hal::BeamModel& plant, mpc::SchemeKind kind,
-                                                 const mpc::PlantStepModels& models,
-                                                 bool identified_models = false);
+                                                 const mpc::PlantStepModels& models);
 
 /// Thrown when a tuning's predicted closed loop is unstable and arming was not forced.
 class UnstableTuningError : public std::invalid_argument {
@@ -34,7 +33,6 @@ class UnstableTuningError : public std::invalid_argument {
 /// a warning instead when `force`, and always with identified models, whose realisation is only
 /// an approximation of the FIR controller (see analyze.cpp). Not real-time safe.
 void check_stability(const config::Config& cfg, const hal::BeamModel& plant, mpc::SchemeKind kind,
-                     const mpc::PlantStepModels& models, bool force,
-                     bool identified_models = false);
+                     const mpc::PlantStepModels& models, bool force);
 
 }  // namespace flexctl::daemon

@@ -52,6 +52,13 @@ namespace flexctl::daemon {
                                                    const hal::BeamModel& plant,
                                                    const std::string& model_path);
 
+/// What the observer correction needs besides the tuning: the potentiometer ADC step (0 with an
+/// ideal DAQ) and the realisation threshold of the models (kIdentifiedRelativeThreshold for
+/// identified ones), sharing `realizations` when not null.
+[[nodiscard]] mpc::ObserverSetup observer_setup(
+    const config::Config& cfg, const mpc::PlantStepModels& models,
+    mpc::RealizationCache* realizations = nullptr) noexcept;
+
 /// The configured scheme (kind overrides controller.scheme) on the given step models, with the
 /// rig's limits when controller.constraints.enabled. A non-null `realizations` shares the
 /// observer's realisations with the other schemes built through it (same result, one ERA).

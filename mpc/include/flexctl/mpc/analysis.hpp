@@ -29,11 +29,22 @@
 /// included) plus the nominal poles of the loop restricted to e = 0, computed in the reduced
 /// coordinates [xh_1; ...; u_prev] with x = sum_c M_c xh_c.
 ///
+/// Observer correction. A controller with a DisturbanceObserver (`make_controller_observer`)
+/// adds its prior estimate x_o (n_a states) to X. Its input is the deviation of the observed CV
+/// from the move-only profile, r = y_i - Ch_i xh; x(t|t) = (I - M Ca) x_o + M r; the observed
+/// CV's free response gains (F_k - F_0) x(t|t) (F the observer's prediction matrix); and
+/// x_o+ = Aa x(t|t). With exact models r = 0 on e = 0, so the observer only adds its estimator
+/// poles eig(Aa (I - M Ca)) to the nominal spectrum; with mismatched models it is part of the
+/// loop.
+///
 /// Rigid-body offset. An exact integrator state q of a model (Ah e_q = e_q, see Realization)
 /// never reaches the moves: f - y depends on xh only through Ch (Ah^k - I) xh. So e_q is an
 /// eigenvector of Acl with eigenvalue 1 for any plant: the model's absolute angle, which the
 /// bias correction removes. Stability is judged with these eigenvalues taken out (exactly, by
 /// deleting the row and column of each such state, whose column of Acl is the unit vector).
+/// With an observer the offset also enters r, and the observer's own integrator takes it up:
+/// e_q minus the observer integrator state with the same output is the eigenvector, which is
+/// deflated orthogonally instead.
 
 #include <Eigen/Core>
 #include <complex>
@@ -43,6 +54,7 @@
 #include "flexctl/mpc/dmc_model.hpp"
 #include "flexctl/mpc/params.hpp"
 #include "flexctl/mpc/realization.hpp"
+#include "flexctl/mpc/scheme.hpp"
 #include "flexctl/mpc/step_model.hpp"
 
 namespace flexctl::mpc {
@@ -55,7 +67,8 @@ struct DiscretePlant {
   Eigen::MatrixXd C;  ///< 2 x n
 };
 
-/// The closed loop X+ = A X + B y_sp, X = [x_plant; xh_1; ...; xh_C; u_prev].
+/// The closed loop X+ = A X + B y_sp, X = [x_plant; xh_1; ...; xh_C; xo_c...; u_prev] (xo: the
+/// prior estimates of the controllers with an observer).
 struct ClosedLoop {
   Eigen::MatrixXd A;                       ///< N x N
   Eigen::MatrixXd B;                       ///< N x 2, per setpoint [V_theta_sp, V_vib_sp] [V]
@@ -64,17 +77,21 @@ struct ClosedLoop {
   Eigen::MatrixXd Du;                      ///< 2 x 2
   Eigen::Index plant_states = 0;           ///< n of the plant (first block)
   std::vector<Eigen::Index> model_offset;  ///< first state of each controller's model
-  std::vector<int> driven_mvs;             ///< plant inputs held in u_prev, in order
-  Eigen::Index u_offset = 0;               ///< first state of u_prev
+  /// First state of each controller's observer estimate, -1 for a controller without one.
+  std::vector<Eigen::Index> observer_offset;
+  std::vector<int> driven_mvs;  ///< plant inputs held in u_prev, in order
+  Eigen::Index u_offset = 0;    ///< first state of u_prev
 };
 
 /// Builds the closed loop of `params.scheme` on `plant` from one realisation per controller (in
-/// `scheme_controllers` order; each realises that controller's own step models).
+/// `scheme_controllers` order; each realises that controller's own step models) and, when not
+/// empty, one ControllerObserver per controller (a null observer: the bias).
 /// @throws std::invalid_argument on shape mismatches, naming the controller and the sizes.
 [[nodiscard]] ClosedLoop build_closed_loop(const ControllerParams& params,
                                            const PlantStepModels& models, double ts_s,
                                            const DiscretePlant& plant,
-                                           const std::vector<Realization>& realizations);
+                                           const std::vector<Realization>& realizations,
+                                           const std::vector<ControllerObserver>& observers = {});
 
 /// The least-damped oscillatory closed-loop pole pair.
 struct VibrationMode {
@@ -117,20 +134,27 @@ struct AnalysisResult {
   /// oscillation that dominates a response, i.e. what a log decrement of the tip measures.
   std::optional<VibrationMode> dominant_vibration;
   std::vector<Realization> realizations;  ///< one per controller, scheme_controllers order
+  /// Controllers whose observer correction is in the loop (params.correction = observer).
+  int observers = 0;
+  /// Largest spectral radius of those observers' estimators A - L C; 0 without observers.
+  double estimator_spectral_radius = 0.0;
   ClosedLoop loop;
 };
 
-/// Closed-loop analysis of `params.scheme` with the bias correction, realising every
-/// controller's own step models with `options`. The loop analysed is the paper's unconstrained
-/// law: `params.correction` and `params.constraints` are not modelled. Not real-time safe
-/// (eigenvalues of a few dozen states). @throws std::invalid_argument on bad inputs.
+/// Closed-loop analysis of `params.scheme`, realising every controller's own step models with
+/// `options`. The loop is the unconstrained law (`params.constraints` are not modelled) with the
+/// bias correction, or with `Correction::kObserver` the observers `make_scheme` builds from
+/// `observer`; the slope correction is analysed as the bias. Not real-time safe (eigenvalues
+/// of a few dozen states). @throws std::invalid_argument on bad inputs.
 [[nodiscard]] AnalysisResult analyze(const ControllerParams& params, const PlantStepModels& models,
                                      double ts_s, const DiscretePlant& plant,
-                                     const RealizationOptions& options = {});
+                                     const RealizationOptions& options = {},
+                                     const ObserverSetup& observer = {});
 
 /// The same with given realisations (one per controller, `scheme_controllers` order).
 [[nodiscard]] AnalysisResult analyze(const ControllerParams& params, const PlantStepModels& models,
                                      double ts_s, const DiscretePlant& plant,
-                                     std::vector<Realization> realizations);
+                                     std::vector<Realization> realizations,
+                                     const ObserverSetup& observer = {});
 
 }  // namespace flexctl::mpc

@@ -117,6 +117,10 @@ class DisturbanceObserver {
   [[nodiscard]] const Eigen::MatrixXd& augmented_a() const noexcept { return Aa_; }
   /// Augmented output matrix [C, 0] (or C).
   [[nodiscard]] const Eigen::MatrixXd& augmented_c() const noexcept { return Ca_; }
+  /// The map from the filtered estimate to the corrections, n_cv (horizon + 1) x n_a: row
+  /// i (horizon + 1) + k = [C_i A^k, C_i Gamma_k B_m], so correction(i, k) is that row times
+  /// x(t|t).
+  [[nodiscard]] const Eigen::MatrixXd& prediction_matrix() const noexcept { return F_; }
   /// Spectral radius of the estimator error dynamics A - L C, L = A M (< 1 - 1e-9, checked at
   /// setup).
   [[nodiscard]] double estimator_spectral_radius() const noexcept { return estimator_radius_; }

@@ -50,6 +50,10 @@ inline constexpr int kDefaultHankelBlocks = 150;
 /// and a fit as good as the 150 x 150 one (both ~1e-10 of the peak), at a tenth of the SVD time.
 inline constexpr int kDefaultHankelBlockRows = 50;
 
+/// `RealizationOptions::relative_threshold` for identified models: their pulse responses carry
+/// noise of about 1e-3 of their peak (DESIGN.md section 4), which ERA must not realise.
+inline constexpr double kIdentifiedRelativeThreshold = 1e-3;
+
 /// Fit of a realisation against the step coefficients it was built from, k = 1..Nm.
 struct RealizationFit {
   Eigen::MatrixXd max_abs_error;       ///< n_cv x n_mv: max_k |a_k(realised) - a_k| [CV / MV]

@@ -103,6 +103,26 @@ struct ObserverSetup {
   RealizationCache* realizations = nullptr;
 };
 
+/// The correction of one controller under `Correction::kObserver`, as `make_scheme` builds it.
+struct ControllerObserver {
+  /// Null when the controller keeps the bias: it does not drive v_m, or the correction is not
+  /// kObserver.
+  std::unique_ptr<DisturbanceObserver> observer;
+  /// Per CV of the controller: the observer output of that CV, or -1 for the bias
+  /// (DmcController's observed_cvs). Empty when `observer` is null.
+  std::vector<int> observed_cvs;
+};
+
+/// The observer of controller `ctrl` (model `model`, from build_scheme_models): when
+/// params.correction is kObserver and the controller drives v_m, a DisturbanceObserver on its
+/// V_theta CV with the input disturbance on v_m, realised from that CV's step models with
+/// `setup.realization` (through `setup.realizations` when set); its other CVs keep the bias.
+/// @throws std::invalid_argument as DisturbanceObserver does. Not real-time safe.
+[[nodiscard]] ControllerObserver make_controller_observer(const ControllerParams& params,
+                                                          const SchemeController& ctrl,
+                                                          const DmcModel& model, double ts_s,
+                                                          const ObserverSetup& setup);
+
 /// What one actuator can reach, at the actuator [V]: its amplifier limit and the DAQ output
 /// range times the amplifier gain. The hard amplitude limits of the constrained solve.
 struct ActuatorRange {

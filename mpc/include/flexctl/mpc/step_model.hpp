@@ -39,6 +39,9 @@ class StepModel {
 struct PlantStepModels {
   std::array<std::array<StepModel, 2>, 2> pair;
   double ts_s = 0.01;  ///< sample time the coefficients were taken at [s]
+  /// Identified (noisy) rather than the exact plant's: a realisation of them needs
+  /// kIdentifiedRelativeThreshold instead of the exact models' default.
+  bool identified = false;
 };
 
 }  // namespace flexctl::mpc
