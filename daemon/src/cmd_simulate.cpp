@@ -165,10 +165,10 @@ int cmd_simulate(const config::Config& cfg, const SimulateOptions& opt) {
       const std::string csv =
           opt.out_dir.empty() ? std::string() : (dir / ("telemetry_" + name + ".csv")).string();
       SimulationResult r =
-          simulate(cfg, plant, models, kinds[i], opt.duration_s, progress, csv, &realizations);
+          simulate(cfg, plant, models, kinds[i], opt.duration_s, progress, csv, &realizations,
+                   /*keep_samples=*/false);
       if (!opt.out_dir.empty()) write_trace_csv((dir / ("trace_" + name + ".csv")).string(), r);
       r.trace = TruthTrace{};  // the metrics are computed; free the sub-step trace
-      r.samples.clear();
       results[i] = std::move(r);
     } catch (...) {
       errors[i] = std::current_exception();

@@ -78,8 +78,11 @@ std::vector<double> lowpass_zero_phase(const std::vector<double>& x, double fs_h
   std::reverse(ext.begin(), ext.end());
   filter_in_place(f, ext);
   std::reverse(ext.begin(), ext.end());
-  return {ext.begin() + static_cast<std::ptrdiff_t>(pad),
-          ext.begin() + static_cast<std::ptrdiff_t>(pad + n)};
+  // In place rather than a second vector: on a paravirtualised guest the pages of a fresh
+  // 160 kB result cost more than the filter itself.
+  ext.erase(ext.begin(), ext.begin() + static_cast<std::ptrdiff_t>(pad));
+  ext.resize(n);
+  return ext;
 }
 
 std::optional<double> log_decrement_damping_pct(const std::vector<double>& x, std::size_t begin,

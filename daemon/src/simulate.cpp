@@ -22,7 +22,8 @@ constexpr double kRadToDeg = 180.0 / std::numbers::pi;
 SimulationResult simulate(const config::Config& cfg, const hal::BeamModel& plant,
                           const mpc::PlantStepModels& models, mpc::SchemeKind kind,
                           double duration_s, const ProgressFn& progress,
-                          const std::string& telemetry_csv, mpc::RealizationCache* realizations) {
+                          const std::string& telemetry_csv, mpc::RealizationCache* realizations,
+                          bool keep_samples) {
   if (!(duration_s > 0.0) || !std::isfinite(duration_s)) {
     throw std::invalid_argument("duration must be a positive number of seconds, got " +
                                 std::to_string(duration_s));
@@ -60,7 +61,7 @@ SimulationResult simulate(const config::Config& cfg, const hal::BeamModel& plant
       static_cast<std::size_t>(std::llround(cfg.loop.period_ms / cfg.sim.substep_ms));
   r.trace.dt_s = cfg.sim.substep_ms * 1e-3;
   r.trace.reserve(static_cast<std::size_t>(n_samples) * substeps + 1);
-  r.samples.reserve(static_cast<std::size_t>(n_samples) + 1);
+  if (keep_samples) r.samples.reserve(static_cast<std::size_t>(n_samples) + 1);
 
   mpc::Vec2 held{0.0, 0.0};  // outputs applied over the period the plant just advanced through
   const std::uint64_t progress_every = std::max<std::uint64_t>(1, n_samples / 50);
@@ -75,7 +76,7 @@ SimulationResult simulate(const config::Config& cfg, const hal::BeamModel& plant
       }
     }
     held = rec.u_applied;
-    r.samples.push_back(rec);
+    if (keep_samples) r.samples.push_back(rec);
     if (rec.controlled) {
       ++r.dmc_status_counts[static_cast<std::size_t>(rec.dmc_status)];
       r.max_qp_iterations = std::max(r.max_qp_iterations, rec.qp_iterations);

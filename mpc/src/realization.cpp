@@ -34,10 +34,13 @@ void check_options(const RealizationOptions& o) {
 void refine(const Eigen::MatrixXd& A, Eigen::MatrixXd& B, Eigen::MatrixXd& C,
             const Eigen::MatrixXd& a, Eigen::Index p, Eigen::Index m, Eigen::Index nm) {
   const Eigen::Index n = A.rows();
+  // One regressor buffer for both problems, factorised in place: each is Nm x n doubles, and
+  // fresh pages cost about 10 us each on a paravirtualised guest.
+  Eigen::MatrixXd buffer(nm * std::max(p, m), n);
   // B: for every MV column j, [C S_1; ...; C S_Nm] b_j = [a_1(:, j); ...]. The rows of a are
   // already stacked that way.
   {
-    Eigen::MatrixXd Phi(nm * p, n);
+    Eigen::Ref<Eigen::MatrixXd> Phi = buffer.topRows(nm * p);
     Eigen::MatrixXd CAk = C;  // C A^{k-1}
     Eigen::MatrixXd next(p, n);
     Eigen::MatrixXd G = Eigen::MatrixXd::Zero(p, n);
@@ -47,11 +50,11 @@ void refine(const Eigen::MatrixXd& A, Eigen::MatrixXd& B, Eigen::MatrixXd& C,
       next.noalias() = CAk * A;
       CAk.swap(next);
     }
-    B = Eigen::ColPivHouseholderQR<Eigen::MatrixXd>(Phi).solve(a);
+    B = Eigen::ColPivHouseholderQR<Eigen::Ref<Eigen::MatrixXd>>(Phi).solve(a);
   }
   // C: for every CV row i, [(S_1 B)^T; ...] c_i^T = [a_1(i, :)^T; ...].
   {
-    Eigen::MatrixXd Phi(nm * m, n);
+    Eigen::Ref<Eigen::MatrixXd> Phi = buffer.topRows(nm * m);
     Eigen::MatrixXd X = Eigen::MatrixXd::Zero(n, m);  // S_k B, the state step response
     Eigen::MatrixXd next(n, m);
     for (Eigen::Index k = 0; k < nm; ++k) {
@@ -62,7 +65,7 @@ void refine(const Eigen::MatrixXd& A, Eigen::MatrixXd& B, Eigen::MatrixXd& C,
     Eigen::MatrixXd rhs(nm * m, p);
     for (Eigen::Index k = 0; k < nm; ++k)
       rhs.middleRows(k * m, m) = a.middleRows(k * p, p).transpose();
-    C = Eigen::ColPivHouseholderQR<Eigen::MatrixXd>(Phi).solve(rhs).transpose();
+    C = Eigen::ColPivHouseholderQR<Eigen::Ref<Eigen::MatrixXd>>(Phi).solve(rhs).transpose();
   }
 }
 

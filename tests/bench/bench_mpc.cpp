@@ -222,7 +222,8 @@ void simulate_all(benchmark::State& state, std::string preset) {
         *s.plant, flexctl::daemon::period_s(s.cfg), flexctl::daemon::model_length_samples(s.cfg));
     flexctl::mpc::RealizationCache realizations;
     for (const SchemeKind k : kSchemes) {
-      auto r = flexctl::daemon::simulate(s.cfg, *s.plant, models, k, 20.0, {}, {}, &realizations);
+      auto r = flexctl::daemon::simulate(s.cfg, *s.plant, models, k, 20.0, {}, {}, &realizations,
+                                         /*keep_samples=*/false);
       benchmark::DoNotOptimize(r.metrics.tip_max_14_15_mm);
     }
     total_s += std::chrono::duration<double>(flexctl::bench::Clock::now() - t0).count();

@@ -40,13 +40,16 @@ using ProgressFn = std::function<void(double done_s, double total_s)>;
 /// Runs `kind` for duration_s on the simulated rig of `cfg` with the given step models, through
 /// the loop's own ControlCycle (supervisor included) in stepped time. With a non-empty
 /// `telemetry_csv` the run's telemetry goes there in the loop's CSV format. Runs of several
-/// schemes on the same models can share `realizations` (see build_scheme).
+/// schemes on the same models can share `realizations` (see build_scheme). Without
+/// `keep_samples` the result's `samples` stay empty (the metrics need only the trace), which
+/// spares the run 2 x 10^4 records of memory to fault in.
 /// @throws std::invalid_argument on a bad setup, std::runtime_error if the CSV cannot be written.
 [[nodiscard]] SimulationResult simulate(const config::Config& cfg, const hal::BeamModel& plant,
                                         const mpc::PlantStepModels& models, mpc::SchemeKind kind,
                                         double duration_s, const ProgressFn& progress = {},
                                         const std::string& telemetry_csv = {},
-                                        mpc::RealizationCache* realizations = nullptr);
+                                        mpc::RealizationCache* realizations = nullptr,
+                                        bool keep_samples = true);
 
 /// Writes the sub-step truth trace (t_s, theta_deg, tip_mm, v_m_v, v_p_v) for the figures.
 void write_trace_csv(const std::string& path, const SimulationResult& result);
