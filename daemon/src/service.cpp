@@ -458,10 +458,17 @@ struct Server::Impl {
     ident.reset();
     scheme.reset();
     const hal::IoStatus s = daq->make_safe();
-    if (s != hal::IoStatus::kOk) spdlog::error("writing 0 V failed: {}", hal::to_string(s));
+    const bool zeroed = s == hal::IoStatus::kOk;
+    if (!zeroed) {
+      spdlog::critical("writing 0 V failed: {}; the amplifiers may still be driven: run "
+                       "flexctl safe-outputs",
+                       hal::to_string(s));
+    }
     const std::string name = run_name(last_identify, last_scheme);
     if (faulted) {
-      spdlog::error("run {} ended by {}: outputs at 0 V{}", name, to_string(exit),
+      // Only claim 0 V when the DAQ took it (a write_error fault is the case where it may not).
+      spdlog::error("run {} ended by {}: outputs {}{}", name, to_string(exit),
+                    zeroed ? "at 0 V" : "NOT confirmed at 0 V",
                     last_fault.empty() ? "" : "; " + last_fault);
     } else {
       spdlog::info("run {} ended: {}, {} cycles, {} overruns", name, to_string(exit),
