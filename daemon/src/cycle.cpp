@@ -166,7 +166,19 @@ void ControlCycle::trip(const FaultInfo& info, std::uint64_t sample, double t_s)
   const SupervisorState before = supervisor_.state();
   supervisor_.trip(info);
   if (before != SupervisorState::kFault) note_fault(before, sample, t_s);
-  (void)daq_.make_safe();
+  // The trip is recorded as a sample of its own, like every other fault's zeroing: the history,
+  // the fault report and the telemetry end on what the outputs hold after it, not on the last
+  // driven sample. Nothing was read or computed in it.
+  CycleRecord& r = rec_;
+  r = CycleRecord{};
+  r.sample = sample;
+  r.t_s = t_s;
+  r.y = {CycleRecord::kNaN, CycleRecord::kNaN};
+  r.write_status = zero_outputs(daq_, r.u_applied);
+  r.state = supervisor_.state();
+  r.fault = supervisor_.fault();
+  history_.push(r);
+  if (options_.telemetry != nullptr) (void)options_.telemetry->try_push(r);
 }
 
 }  // namespace flexctl::daemon

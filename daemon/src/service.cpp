@@ -460,9 +460,10 @@ struct Server::Impl {
     const hal::IoStatus s = daq->make_safe();
     const bool zeroed = s == hal::IoStatus::kOk;
     if (!zeroed) {
-      spdlog::critical("writing 0 V failed: {}; the amplifiers may still be driven: run "
-                       "flexctl safe-outputs",
-                       hal::to_string(s));
+      spdlog::critical(
+          "writing 0 V failed: {}; the amplifiers may still be driven: run "
+          "flexctl safe-outputs",
+          hal::to_string(s));
     }
     const std::string name = run_name(last_identify, last_scheme);
     if (faulted) {

@@ -332,6 +332,16 @@ TEST(ControlCycleTest, ExternalTripZeroesTheOutputs) {
   EXPECT_EQ(cycle.supervisor().fault(), Fault::kInternalError);
   EXPECT_EQ(cycle.fault_sample(), 4u);
   EXPECT_TRUE(test::last_write_is_zero(daq));
+  // The trip is the record of sample 4, the one after the last driven sample: no gap, 0 V.
+  const CycleRecord& r = cycle.last();
+  EXPECT_EQ(r.sample, 4u);
+  EXPECT_EQ(r.t_s, 0.04);
+  EXPECT_EQ(r.u_applied[0], 0.0);
+  EXPECT_EQ(r.u_applied[1], 0.0);
+  EXPECT_TRUE(std::isnan(r.y[0]));
+  EXPECT_EQ(r.state, SupervisorState::kFault);
+  EXPECT_EQ(r.fault, Fault::kInternalError);
+  EXPECT_FALSE(r.controlled);
 }
 
 TEST(ControlCycleTest, ComputeTimeNeedsAClock) {

@@ -209,10 +209,16 @@ TEST_F(RtLoopTest, ExceptionInTheLoopThreadEndsThroughMakeSafe) {
   EXPECT_EQ(loop.last_fault()->info.fault, Fault::kInternalError);
   EXPECT_EQ(loop.last_fault()->detail, "hook failed on purpose");
   EXPECT_EQ(loop.last_fault()->cycles.size(), 20u);
-  // The exception path loses no telemetry: every sample is a row, the trailer is written.
+  // The exception path loses no telemetry: every sample is a row, then the trip's own row (the
+  // next sample index, outputs at 0 V), and the trailer is written.
   const test::Csv csv = read_csv(loop.telemetry_path());
-  EXPECT_EQ(csv.rows.size(), 20u);
-  EXPECT_EQ(csv.rows.size(), loop.stats().cycles);
+  ASSERT_EQ(csv.rows.size(), 21u);
+  EXPECT_EQ(csv.rows.size(), loop.stats().cycles + 1);
+  EXPECT_EQ(csv.rows.back()[0], "20");  // sample index: no gap after sample 19
+  EXPECT_EQ(csv.rows.back()[csv.column("fault")], "internal_error");
+  EXPECT_EQ(csv.rows.back()[csv.column("status")], "fault");
+  EXPECT_EQ(csv.rows.back()[csv.column("v_m_v")], "0");
+  EXPECT_EQ(csv.rows.back()[csv.column("v_p_v")], "0");
   EXPECT_EQ(csv.trailer, "# dropped 0 records");
   EXPECT_TRUE(std::filesystem::exists(out_ / "fault_report.txt"));
 }

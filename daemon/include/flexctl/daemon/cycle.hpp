@@ -130,7 +130,8 @@ class ControlCycle {
   hal::IoStatus make_safe() noexcept;
 
   /// Latches a fault from outside the checks (the loop wrapper), zeroes the outputs and records
-  /// the sample it happened in. @note Real-time safe.
+  /// the sample it happened in: a record (history and telemetry) of that sample with the
+  /// outputs after the zeroing, y NaN (nothing was read). @note Real-time safe.
   void trip(const FaultInfo& info, std::uint64_t sample, double t_s) noexcept;
 
   [[nodiscard]] bool faulted() const noexcept {
