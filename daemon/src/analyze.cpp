@@ -2,22 +2,11 @@
 
 #include <spdlog/spdlog.h>
 
-#include <cstdio>
 #include <string>
 
 #include "flexctl/daemon/setup.hpp"
 
 namespace flexctl::daemon {
-
-namespace {
-
-std::string fmt(double v) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.6g", v);
-  return buf;
-}
-
-}  // namespace
 
 mpc::AnalysisResult analyze_tuning(const config::Config& cfg, const hal::BeamModel& plant,
                                    mpc::SchemeKind kind, const mpc::PlantStepModels& models) {
@@ -40,8 +29,8 @@ void check_stability(const config::Config& cfg, const hal::BeamModel& plant, mpc
   }
   const std::string what =
       std::string(mpc::to_string(kind)) + " with this tuning is predicted unstable: closed-loop " +
-      "spectral radius " + fmt(r.spectral_radius) + " >= 1 (flexctl analyze --scheme " +
-      std::string(mpc::to_string(kind)) +
+      "spectral radius " + fmt::format("{:.6g}", r.spectral_radius) +
+      " >= 1 (flexctl analyze --scheme " + std::string(mpc::to_string(kind)) +
       " shows the poles; look at controller.move_suppression, output_weight and the horizons)";
   if (models.identified) {
     // The analysed loop is then the realisation's, which fits noise into modes near Nyquist

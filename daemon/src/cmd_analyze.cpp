@@ -14,18 +14,6 @@ namespace flexctl::daemon {
 
 namespace {
 
-const char* correction_name(mpc::Correction c) {
-  switch (c) {
-    case mpc::Correction::kBias:
-      return "bias";
-    case mpc::Correction::kSlope:
-      return "slope";
-    case mpc::Correction::kObserver:
-      return "observer";
-  }
-  return "unknown";
-}
-
 void mode_json(JsonWriter& j, const std::optional<mpc::VibrationMode>& m) {
   if (!m) {
     j.null();
@@ -52,7 +40,7 @@ int cmd_analyze(const config::Config& cfg, const AnalyzeOptions& opt) {
   const bool identified = !opt.model_path.empty();
   const mpc::PlantStepModels models = step_models_for(cfg, plant, opt.model_path);
   const mpc::AnalysisResult r = analyze_tuning(cfg, plant, kind, models);
-  const char* configured = correction_name(cfg.controller.correction);
+  const std::string configured(mpc::to_string(cfg.controller.correction));
   // The slope correction's ramp filter is not in the loop; it is analysed with the bias.
   const char* modelled = r.observers > 0 ? "observer" : "bias";
 

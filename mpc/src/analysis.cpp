@@ -354,7 +354,6 @@ AnalysisResult analyze(const ControllerParams& params, const PlantStepModels& mo
   // the same output absorbs the offset of r, and the vector carries that state too.
   const double scale = std::max(1.0, L.A.cwiseAbs().maxCoeff());
   std::vector<Eigen::VectorXd> offsets;
-  bool all_unit = true;
   for (std::size_t c = 0; c < realizations.size(); ++c) {
     const Realization& r = realizations[c];
     const DisturbanceObserver* o = observers.empty() ? nullptr : observers[c].observer.get();
@@ -391,28 +390,17 @@ AnalysisResult analyze(const ControllerParams& params, const PlantStepModels& mo
       }
       // Only a verified eigenvector is taken out.
       if ((L.A * v - v).cwiseAbs().maxCoeff() <= kUnitColumnTolerance * scale * v.norm()) {
-        all_unit = all_unit && v.cwiseAbs().sum() == 1.0;
         offsets.push_back(v);
       }
     }
   }
+  // span(V) is invariant (A V = V), so with Q = [Q1 Q2] orthonormal and range(Q1) = span(V),
+  // Q^T A Q is block upper triangular and Q2^T A Q2 holds the rest of the spectrum. For a unit
+  // vector e_q this is deleting row and column q.
   std::vector<std::complex<double>> quotient;
-  if (all_unit) {
-    // Delete the row and column of each offset state: exact.
-    std::vector<bool> drop(static_cast<std::size_t>(N), false);
-    for (const Eigen::VectorXd& v : offsets) {
-      Eigen::Index s = 0;
-      v.cwiseAbs().maxCoeff(&s);
-      drop[static_cast<std::size_t>(s)] = true;
-    }
-    std::vector<Eigen::Index> keep;
-    for (Eigen::Index s = 0; s < N; ++s) {
-      if (!drop[static_cast<std::size_t>(s)]) keep.push_back(s);
-    }
-    quotient = sorted_eigenvalues(L.A(keep, keep));
+  if (offsets.empty()) {
+    quotient = res.poles;
   } else {
-    // span(V) is invariant (A V = V), so with Q = [Q1 Q2] orthonormal and range(Q1) = span(V),
-    // Q^T A Q is block upper triangular and Q2^T A Q2 holds the rest of the spectrum.
     Eigen::MatrixXd Vm(N, static_cast<Eigen::Index>(offsets.size()));
     for (std::size_t j = 0; j < offsets.size(); ++j) {
       Vm.col(static_cast<Eigen::Index>(j)) = offsets[j];

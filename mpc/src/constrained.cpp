@@ -7,17 +7,15 @@
 #include <string>
 #include <utility>
 
+#include "text.hpp"
+
 namespace flexctl::mpc {
 
 namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
-std::string num(double v) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.6g", v);
-  return buf;
-}
+using detail::num;
 
 std::size_t at(int i) { return static_cast<std::size_t>(i); }
 

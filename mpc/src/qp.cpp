@@ -20,6 +20,8 @@
 #include <stdexcept>
 #include <string>
 
+#include "text.hpp"
+
 namespace flexctl::mpc {
 namespace {
 
@@ -40,11 +42,7 @@ constexpr double kMaxTolerance = 1e-3;
 // At a few rotations per sample that is one forced cold start every few thousand seconds.
 constexpr std::int64_t kRotationsBeforeRefresh = 1'000'000;
 
-std::string num(double v) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.6g", v);
-  return buf;
-}
+using detail::num;
 
 std::string idx(Eigen::Index i) { return std::to_string(i); }
 

@@ -43,6 +43,18 @@ std::string_view to_string(SchemeKind k) noexcept {
   return "unknown";
 }
 
+std::string_view to_string(Correction c) noexcept {
+  switch (c) {
+    case Correction::kBias:
+      return "bias";
+    case Correction::kSlope:
+      return "slope";
+    case Correction::kObserver:
+      return "observer";
+  }
+  return "unknown";
+}
+
 SchemeKind parse_scheme(std::string_view name) {
   for (const SchemeKind k :
        {SchemeKind::kNC, SchemeKind::kMC, SchemeKind::kPC, SchemeKind::kMP, SchemeKind::kMIMO}) {

@@ -33,8 +33,8 @@ using flexctl::mpc::CvSpec;
 using flexctl::mpc::DmcModel;
 using flexctl::mpc::MvSpec;
 using flexctl::mpc::PredictedProfiles;
-using flexctl::mpc::StepModel;
 using flexctl::mpc::second_order;
+using flexctl::mpc::StepModel;
 
 constexpr Eigen::Index kModelLength = 3000;  // Nm: 30 s at Ts = 10 ms
 constexpr int kWarmupSamples = 1000;

@@ -84,18 +84,9 @@ TEST(AllocationContractTest, FaultPathNeverAllocates) {
   EXPECT_EQ(cycle.supervisor().fault(), Fault::kDaqReadError);
 }
 
-/// Arms a counter on the loop thread for exactly the cycles (LoopHooks).
-struct LoopThreadCount {
-  std::optional<flexctl::test::AllocationCounter> counter;
-  std::uint64_t allocations = ~std::uint64_t{0};
-};
-
-void begin_count(void* ctx) { static_cast<LoopThreadCount*>(ctx)->counter.emplace(); }
-void end_count(void* ctx) {
-  auto* c = static_cast<LoopThreadCount*>(ctx);
-  c->allocations = c->counter->count();
-  c->counter.reset();
-}
+using flexctl::test::begin_count;
+using flexctl::test::end_count;
+using flexctl::test::LoopThreadCount;
 
 RunOptions counted(LoopMode mode, double duration_s, LoopThreadCount& count) {
   RunOptions o;

@@ -191,17 +191,9 @@ TEST_F(IdentifyLoop, TravelLimitZeroesEveryOutputAtTheDaqInTheSameSample) {
   EXPECT_NE(describe(f.info).find("identification.travel_limit_deg"), std::string::npos);
 }
 
-/// Arms a counter on the loop thread for exactly the cycles (LoopHooks).
-struct LoopThreadCount {
-  std::optional<flexctl::test::AllocationCounter> counter;
-  std::uint64_t allocations = ~std::uint64_t{0};
-};
-void begin_count(void* ctx) { static_cast<LoopThreadCount*>(ctx)->counter.emplace(); }
-void end_count(void* ctx) {
-  auto* c = static_cast<LoopThreadCount*>(ctx);
-  c->allocations = c->counter->count();
-  c->counter.reset();
-}
+using flexctl::test::begin_count;
+using flexctl::test::end_count;
+using flexctl::test::LoopThreadCount;
 
 TEST_F(IdentifyLoop, PerSamplePathNeverAllocates) {
   ASSERT_TRUE(flexctl::test::allocation_counter_works());

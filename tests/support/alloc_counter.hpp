@@ -13,6 +13,7 @@
 /// so writer or logger threads of the code under test do not spoil a real-time-thread check.
 
 #include <cstdint>
+#include <optional>
 
 namespace flexctl::test {
 
@@ -36,5 +37,19 @@ class AllocationCounter {
 /// Positive control: true if an allocation made while armed is really counted (a test that
 /// relies on a counter reading 0 must also check that the counter can read non-zero).
 [[nodiscard]] bool allocation_counter_works();
+
+/// A counter armed on the loop thread for exactly the cycles: pass `begin_count` and
+/// `end_count` as the loop's before/after-cycles hooks with this as their context.
+struct LoopThreadCount {
+  std::optional<AllocationCounter> counter;
+  std::uint64_t allocations = ~std::uint64_t{0};  ///< set by end_count
+};
+
+inline void begin_count(void* ctx) { static_cast<LoopThreadCount*>(ctx)->counter.emplace(); }
+inline void end_count(void* ctx) {
+  auto* c = static_cast<LoopThreadCount*>(ctx);
+  c->allocations = c->counter->count();
+  c->counter.reset();
+}
 
 }  // namespace flexctl::test

@@ -40,11 +40,10 @@
 /// Rigid-body offset. An exact integrator state q of a model (Ah e_q = e_q, see Realization)
 /// never reaches the moves: f - y depends on xh only through Ch (Ah^k - I) xh. So e_q is an
 /// eigenvector of Acl with eigenvalue 1 for any plant: the model's absolute angle, which the
-/// bias correction removes. Stability is judged with these eigenvalues taken out (exactly, by
-/// deleting the row and column of each such state, whose column of Acl is the unit vector).
-/// With an observer the offset also enters r, and the observer's own integrator takes it up:
-/// e_q minus the observer integrator state with the same output is the eigenvector, which is
-/// deflated orthogonally instead.
+/// bias correction removes. With an observer the offset also enters r, and the observer's own
+/// integrator takes it up: e_q minus the observer integrator state with the same output is the
+/// eigenvector. Stability is judged with these eigenvalues taken out, by an orthogonal
+/// deflation of the verified eigenvectors (for a unit column e_q, deleting row and column q).
 
 #include <Eigen/Core>
 #include <complex>

@@ -35,6 +35,8 @@ inline constexpr int kDmcStatusCount = 4;
 [[nodiscard]] SchemeKind parse_scheme(std::string_view name);
 /// "NC", "MC", ... @note Real-time safe.
 [[nodiscard]] std::string_view to_string(SchemeKind k) noexcept;
+/// "bias", "slope", "observer" (the `controller.correction` values). @note Real-time safe.
+[[nodiscard]] std::string_view to_string(Correction c) noexcept;
 
 /// Measurements and moves of the two-by-two plant: index 0 = theta / v_m, 1 = vibration / v_p.
 using Vec2 = std::array<double, 2>;
