@@ -164,11 +164,12 @@ int cmd_simulate(const config::Config& cfg, const SimulateOptions& opt) {
       const std::filesystem::path dir(opt.out_dir);
       const std::string csv =
           opt.out_dir.empty() ? std::string() : (dir / ("telemetry_" + name + ".csv")).string();
+      // The table needs neither the samples nor the trace; the figures need the trace.
       SimulationResult r =
           simulate(cfg, plant, models, kinds[i], opt.duration_s, progress, csv, &realizations,
-                   /*keep_samples=*/false);
+                   {.samples = false, .trace = !opt.out_dir.empty()});
       if (!opt.out_dir.empty()) write_trace_csv((dir / ("trace_" + name + ".csv")).string(), r);
-      r.trace = TruthTrace{};  // the metrics are computed; free the sub-step trace
+      r.trace = TruthTrace{};  // written; free it before the next scheme runs
       results[i] = std::move(r);
     } catch (...) {
       errors[i] = std::current_exception();

@@ -1,8 +1,11 @@
 #include "flexctl/daemon/metrics.hpp"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <numbers>
+#include <stdexcept>
+#include <string>
 
 namespace flexctl::daemon {
 
@@ -57,32 +60,39 @@ double max_abs(const std::vector<double>& v, std::size_t begin, std::size_t end)
   return m;
 }
 
-std::size_t index_at(const TruthTrace& tr, double t) {
-  const auto it = std::lower_bound(tr.t_s.begin(), tr.t_s.end(), t - 1e-9);
-  return static_cast<std::size_t>(it - tr.t_s.begin());
-}
+/// Whether a sample at t_s counts as at or after the instant `mark` [s]: the 1 ns slack keeps
+/// a grid time a rounding below the mark (14 s as 1.4e4 sub-steps of 1 ms) on the mark's side.
+bool at_or_after(double t_s, double mark) { return !(t_s < mark - 1e-9); }
+
+constexpr std::size_t kMaxPad = 9;  // scipy's filtfilt: 3 * max(len(a), len(b))
 
 }  // namespace
 
-std::vector<double> lowpass_zero_phase(const std::vector<double>& x, double fs_hz, double fc_hz) {
+void lowpass_zero_phase_in_place(std::vector<double>& x, double fs_hz, double fc_hz) {
   const Biquad f = butterworth_lowpass(fs_hz, fc_hz);
   const std::size_t n = x.size();
-  if (n < 2) return x;
-  const std::size_t pad = std::min<std::size_t>(n - 1, 9);  // scipy: 3 * max(len(a), len(b))
-  std::vector<double> ext;
-  ext.reserve(n + 2 * pad);
-  for (std::size_t i = pad; i >= 1; --i) ext.push_back(2.0 * x.front() - x[i]);
-  ext.insert(ext.end(), x.begin(), x.end());
-  for (std::size_t i = 1; i <= pad; ++i) ext.push_back(2.0 * x.back() - x[n - 1 - i]);
-  filter_in_place(f, ext);
-  std::reverse(ext.begin(), ext.end());
-  filter_in_place(f, ext);
-  std::reverse(ext.begin(), ext.end());
-  // In place rather than a second vector: on a paravirtualised guest the pages of a fresh
-  // 160 kB result cost more than the filter itself.
-  ext.erase(ext.begin(), ext.begin() + static_cast<std::ptrdiff_t>(pad));
-  ext.resize(n);
-  return ext;
+  if (n < 2) return;
+  const std::size_t pad = std::min(n - 1, kMaxPad);
+  // Odd reflections about both ends, taken before either end moves.
+  std::array<double, kMaxPad> front{};
+  for (std::size_t k = 0; k < pad; ++k) front[k] = 2.0 * x.front() - x[pad - k];
+  const double last = x.back();
+  for (std::size_t i = 1; i <= pad; ++i) x.push_back(2.0 * last - x[n - 1 - i]);
+  x.insert(x.begin(), front.begin(), front.begin() + static_cast<std::ptrdiff_t>(pad));
+  filter_in_place(f, x);
+  std::reverse(x.begin(), x.end());
+  filter_in_place(f, x);
+  std::reverse(x.begin(), x.end());
+  x.erase(x.begin(), x.begin() + static_cast<std::ptrdiff_t>(pad));
+  x.resize(n);
+}
+
+std::vector<double> lowpass_zero_phase(const std::vector<double>& x, double fs_hz, double fc_hz) {
+  std::vector<double> y;
+  y.reserve(x.size() + 2 * kMaxPad);
+  y.assign(x.begin(), x.end());
+  lowpass_zero_phase_in_place(y, fs_hz, fc_hz);
+  return y;
 }
 
 std::optional<double> log_decrement_damping_pct(const std::vector<double>& x, std::size_t begin,
@@ -127,33 +137,83 @@ std::optional<double> log_decrement_damping_pct(const std::vector<double>& x, st
   return 100.0 * delta / std::sqrt(4.0 * std::numbers::pi * std::numbers::pi + delta * delta);
 }
 
-RunMetrics compute_metrics(const TruthTrace& tr, double setpoint_deg) {
-  RunMetrics m;
-  const std::size_t n = tr.t_s.size();
-  if (n == 0) return m;
-  const std::size_t i14 = index_at(tr, 14.0);
-  const std::size_t i15 = std::min(index_at(tr, 15.0) + 1, n);
-  m.tip_max_14_15_mm = max_abs(tr.tip_mm, i14, i15);
-
-  const double target = 0.98 * setpoint_deg;
-  for (std::size_t i = 0; i < n; ++i) {
-    if ((setpoint_deg >= 0.0 && tr.theta_deg[i] >= target) ||
-        (setpoint_deg < 0.0 && tr.theta_deg[i] <= target)) {
-      m.rotation_time_s = tr.t_s[i];
-      if (i < i15) m.tip_max_after_rotation_mm = max_abs(tr.tip_mm, i, i15);
-      break;
-    }
+MetricsAccumulator::MetricsAccumulator(double dt_s, double setpoint_deg,
+                                       std::size_t expected_samples)
+    : dt_s_(dt_s), setpoint_deg_(setpoint_deg) {
+  if (!(dt_s > 0.0) || !std::isfinite(dt_s)) {
+    throw std::invalid_argument(
+        "metrics: sample spacing must be a positive number of seconds, got " +
+        std::to_string(dt_s));
   }
-  const std::vector<double> low = lowpass_zero_phase(tr.tip_mm, 1.0 / tr.dt_s, 5.0);
-  m.damping_ratio_pct = log_decrement_damping_pct(low, 0, i15);
+  tip_mm_.reserve(expected_samples + 2 * kMaxPad);
+  // The last second holds 1 / dt + 1 grid samples; one more covers the slack of at_or_after,
+  // and one more makes the oldest kept sample provably outside it (checked in finish).
+  const auto ring = static_cast<std::size_t>(std::ceil(1.0 / dt_s)) + 3;
+  ring_t_.assign(ring, 0.0);
+  ring_theta_.assign(ring, 0.0);
+}
 
-  const std::size_t last_second = index_at(tr, tr.t_s.back() - 1.0);
+void MetricsAccumulator::push(double t_s, double theta_deg, double tip_mm, double v_m_v,
+                              double v_p_v) {
+  const std::size_t i = n_++;
+  tip_mm_.push_back(tip_mm);
+  if (!i14_ && at_or_after(t_s, 14.0)) i14_ = i;
+  if (!i15_ && at_or_after(t_s, 15.0)) i15_ = i;
+  const double target = 0.98 * setpoint_deg_;
+  if (!rotation_ && ((setpoint_deg_ >= 0.0 && theta_deg >= target) ||
+                     (setpoint_deg_ < 0.0 && theta_deg <= target))) {
+    rotation_ = i;
+    rotation_t_s_ = t_s;
+  }
+  last_t_s_ = t_s;
+  ring_t_[ring_head_] = t_s;
+  ring_theta_[ring_head_] = theta_deg;
+  if (++ring_head_ == ring_t_.size()) ring_head_ = 0;
+  motor_peak_ = std::max(motor_peak_, std::abs(v_m_v));
+  pzt_peak_ = std::max(pzt_peak_, std::abs(v_p_v));
+}
+
+RunMetrics MetricsAccumulator::finish() {
+  if (finished_) throw std::logic_error("metrics: finish() called twice");
+  finished_ = true;
+  RunMetrics m;
+  const std::size_t n = n_;
+  if (n == 0) return m;
+  const std::size_t i14 = i14_.value_or(n);
+  const std::size_t i15 = std::min(i15_.value_or(n) + 1, n);
+  m.tip_max_14_15_mm = max_abs(tip_mm_, i14, i15);
+  if (rotation_) {
+    m.rotation_time_s = rotation_t_s_;
+    if (*rotation_ < i15) m.tip_max_after_rotation_mm = max_abs(tip_mm_, *rotation_, i15);
+  }
+  lowpass_zero_phase_in_place(tip_mm_, 1.0 / dt_s_, 5.0);
+  m.damping_ratio_pct = log_decrement_damping_pct(tip_mm_, 0, i15);
+
+  // Mean theta over the last second, summed oldest first like a pass over the whole trace.
+  const std::size_t cap = ring_t_.size();
+  const std::size_t kept = std::min(n, cap);
+  const std::size_t oldest = n > cap ? ring_head_ : 0;
+  const double mark = last_t_s_ - 1.0;
+  std::size_t first = 0;
+  while (first < kept && !at_or_after(ring_t_[(oldest + first) % cap], mark)) ++first;
+  if (first == 0 && n > cap) {
+    throw std::logic_error("metrics: samples closer than the spacing of " + std::to_string(dt_s_) +
+                           " s; the last second does not fit the ring");
+  }
   double sum = 0.0;
-  for (std::size_t i = last_second; i < n; ++i) sum += tr.theta_deg[i];
-  m.theta_final_deg = sum / static_cast<double>(n - last_second);
-  m.motor_v_peak = max_abs(tr.v_m_v, 0, n);
-  m.pzt_v_peak = max_abs(tr.v_p_v, 0, n);
+  for (std::size_t k = first; k < kept; ++k) sum += ring_theta_[(oldest + k) % cap];
+  m.theta_final_deg = sum / static_cast<double>(kept - first);
+  m.motor_v_peak = motor_peak_;
+  m.pzt_v_peak = pzt_peak_;
   return m;
+}
+
+RunMetrics compute_metrics(const TruthTrace& tr, double setpoint_deg) {
+  MetricsAccumulator acc(tr.dt_s, setpoint_deg, tr.t_s.size());
+  for (std::size_t i = 0; i < tr.t_s.size(); ++i) {
+    acc.push(tr.t_s[i], tr.theta_deg[i], tr.tip_mm[i], tr.v_m_v[i], tr.v_p_v[i]);
+  }
+  return acc.finish();
 }
 
 }  // namespace flexctl::daemon

@@ -23,7 +23,7 @@ SimulationResult simulate(const config::Config& cfg, const hal::BeamModel& plant
                           const mpc::PlantStepModels& models, mpc::SchemeKind kind,
                           double duration_s, const ProgressFn& progress,
                           const std::string& telemetry_csv, mpc::RealizationCache* realizations,
-                          bool keep_samples) {
+                          Recording keep) {
   if (!(duration_s > 0.0) || !std::isfinite(duration_s)) {
     throw std::invalid_argument("duration must be a positive number of seconds, got " +
                                 std::to_string(duration_s));
@@ -59,9 +59,17 @@ SimulationResult simulate(const config::Config& cfg, const hal::BeamModel& plant
   r.scheme = kind;
   const auto substeps =
       static_cast<std::size_t>(std::llround(cfg.loop.period_ms / cfg.sim.substep_ms));
+  const std::size_t n_truth = static_cast<std::size_t>(n_samples) * substeps + 1;
   r.trace.dt_s = cfg.sim.substep_ms * 1e-3;
-  r.trace.reserve(static_cast<std::size_t>(n_samples) * substeps + 1);
-  if (keep_samples) r.samples.reserve(static_cast<std::size_t>(n_samples) + 1);
+  if (keep.trace) r.trace.reserve(n_truth);
+  if (keep.samples) r.samples.reserve(static_cast<std::size_t>(n_samples) + 1);
+  MetricsAccumulator metrics(r.trace.dt_s, cfg.motion.setpoint_deg, n_truth);
+  auto record_truth = [&](double t, double theta_rad, double tip_m, double vm, double vp) {
+    const double theta_deg = theta_rad * kRadToDeg;
+    const double tip_mm = tip_m * 1e3;
+    metrics.push(t, theta_deg, tip_mm, vm, vp);
+    if (keep.trace) r.trace.push(t, theta_deg, tip_mm, vm, vp);
+  };
 
   mpc::Vec2 held{0.0, 0.0};  // outputs applied over the period the plant just advanced through
   const std::uint64_t progress_every = std::max<std::uint64_t>(1, n_samples / 50);
@@ -69,14 +77,14 @@ SimulationResult simulate(const config::Config& cfg, const hal::BeamModel& plant
     const CycleRecord& rec = cycle.step(CycleInput{k, static_cast<double>(k) * ts, 0.0, false, 0});
     if (k == 0) {
       const hal::PlantTruth t0 = daq.truth();
-      r.trace.push(t0.t_s, t0.theta_rad * kRadToDeg, t0.tip_m * 1e3, 0.0, 0.0);
+      record_truth(t0.t_s, t0.theta_rad, t0.tip_m, 0.0, 0.0);
     } else {
       for (const hal::PlantTruth& s : daq.substeps()) {
-        r.trace.push(s.t_s, s.theta_rad * kRadToDeg, s.tip_m * 1e3, held[0], held[1]);
+        record_truth(s.t_s, s.theta_rad, s.tip_m, held[0], held[1]);
       }
     }
     held = rec.u_applied;
-    if (keep_samples) r.samples.push_back(rec);
+    if (keep.samples) r.samples.push_back(rec);
     if (rec.controlled) {
       ++r.dmc_status_counts[static_cast<std::size_t>(rec.dmc_status)];
       r.max_qp_iterations = std::max(r.max_qp_iterations, rec.qp_iterations);
@@ -93,7 +101,7 @@ SimulationResult simulate(const config::Config& cfg, const hal::BeamModel& plant
     telemetry->close();
     r.telemetry_dropped = telemetry->stats().dropped;
   }
-  r.metrics = compute_metrics(r.trace, cfg.motion.setpoint_deg);
+  r.metrics = metrics.finish();
   return r;
 }
 

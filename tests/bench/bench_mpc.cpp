@@ -178,7 +178,8 @@ void scheme_sequence(benchmark::State& state, SchemeKind kind, std::string prese
 void simulate_run(benchmark::State& state, SchemeKind kind) {
   const Setup& s = setup_of("paper-simulation");
   for (auto _ : state) {
-    auto r = flexctl::daemon::simulate(s.cfg, *s.plant, s.models, kind, 20.0);
+    auto r = flexctl::daemon::simulate(s.cfg, *s.plant, s.models, kind, 20.0, {}, {}, nullptr,
+                                       {.samples = false, .trace = false});
     benchmark::DoNotOptimize(r.metrics.tip_max_14_15_mm);
   }
   state.counters["x_real_time"] = benchmark::Counter(20.0 * static_cast<double>(state.iterations()),
@@ -223,7 +224,7 @@ void simulate_all(benchmark::State& state, std::string preset) {
     flexctl::mpc::RealizationCache realizations;
     for (const SchemeKind k : kSchemes) {
       auto r = flexctl::daemon::simulate(s.cfg, *s.plant, models, k, 20.0, {}, {}, &realizations,
-                                         /*keep_samples=*/false);
+                                         {.samples = false, .trace = false});
       benchmark::DoNotOptimize(r.metrics.tip_max_14_15_mm);
     }
     total_s += std::chrono::duration<double>(flexctl::bench::Clock::now() - t0).count();

@@ -76,3 +76,8 @@ flexctl_add_test(daemon_identify_cli_test
   SOURCES identify_cli_test.cpp
   LIBS flexctl::daemon
   LABELS integration)
+
+flexctl_add_test(daemon_metrics_test
+  SOURCES metrics_test.cpp
+  LIBS flexctl::daemon
+  LABELS unit)

@@ -27,8 +27,8 @@ struct SimulationResult {
   RunMetrics metrics;
   std::array<std::uint64_t, mpc::kDmcStatusCount> dmc_status_counts{};  ///< by DmcStatus
   int max_qp_iterations = 0;            ///< largest CycleRecord::qp_iterations of the run
-  TruthTrace trace;                     ///< plant truth on the sub-step grid
-  std::vector<CycleRecord> samples;     ///< one per controller sample, as the loop records them
+  TruthTrace trace;                     ///< plant truth on the sub-step grid (Recording::trace)
+  std::vector<CycleRecord> samples;     ///< one per controller sample (Recording::samples)
   bool faulted = false;                 ///< the supervisor latched a fault; outputs were zeroed
   std::string fault;                    ///< what and when, if faulted
   std::uint64_t telemetry_dropped = 0;  ///< 0 by construction (the ring holds the whole run)
@@ -37,19 +37,27 @@ struct SimulationResult {
 /// Progress callback: simulated time done and total [s].
 using ProgressFn = std::function<void(double done_s, double total_s)>;
 
+/// What a simulated run keeps besides its metrics and counts. Each costs memory that the run
+/// faults in, which dominates the run time of a 20 s run on a paravirtualised guest: the trace is
+/// five doubles per sub-step (800 kB for 20 s at 1 ms), the samples one CycleRecord per sample.
+struct Recording {
+  bool samples = true;  ///< SimulationResult::samples
+  bool trace = true;    ///< SimulationResult::trace (the metrics do not need it)
+};
+
 /// Runs `kind` for duration_s on the simulated rig of `cfg` with the given step models, through
 /// the loop's own ControlCycle (supervisor included) in stepped time. With a non-empty
 /// `telemetry_csv` the run's telemetry goes there in the loop's CSV format. Runs of several
-/// schemes on the same models can share `realizations` (see build_scheme). Without
-/// `keep_samples` the result's `samples` stay empty (the metrics need only the trace), which
-/// spares the run 2 x 10^4 records of memory to fault in.
+/// schemes on the same models can share `realizations` (see build_scheme). The metrics are
+/// computed while the run is stepped (MetricsAccumulator) and equal compute_metrics of the
+/// trace bit for bit, whether `keep` asks for the trace or not.
 /// @throws std::invalid_argument on a bad setup, std::runtime_error if the CSV cannot be written.
 [[nodiscard]] SimulationResult simulate(const config::Config& cfg, const hal::BeamModel& plant,
                                         const mpc::PlantStepModels& models, mpc::SchemeKind kind,
                                         double duration_s, const ProgressFn& progress = {},
                                         const std::string& telemetry_csv = {},
                                         mpc::RealizationCache* realizations = nullptr,
-                                        bool keep_samples = true);
+                                        Recording keep = {});
 
 /// Writes the sub-step truth trace (t_s, theta_deg, tip_mm, v_m_v, v_p_v) for the figures.
 void write_trace_csv(const std::string& path, const SimulationResult& result);
