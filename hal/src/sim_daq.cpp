@@ -109,10 +109,7 @@ struct SimDaq::Impl {
   void advance() noexcept {
     const double vm = held_motor_daq_v * motor_gain;
     const double vp = held_pzt_daq_v * pzt_gain;
-    for (std::size_t k = 0; k < substeps.size(); ++k) {
-      plant.step(vm, vp);
-      substeps[k] = plant.truth();
-    }
+    plant.step_period(vm, vp, substeps);
     valid_substeps = substeps.size();
     ++samples;
   }
@@ -169,7 +166,7 @@ struct SimDaq::Impl {
 };
 
 SimDaq::SimDaq(const BeamModel& model, const AmplifiersParams& amplifiers, const DaqParams& daq,
-               const SimParams& sim, double period_s)
+               const SimParams& sim, double period_s, const SimDaqOptions& options)
     : Daq(amplifiers) {
   if (!(period_s > 0.0) || !std::isfinite(period_s)) {
     throw std::invalid_argument("loop.period_ms (" + num(period_s * 1e3) +
@@ -229,6 +226,10 @@ SimDaq::SimDaq(const BeamModel& model, const AmplifiersParams& amplifiers, const
   impl_->motor_dac = make_converter(daq.motor_out, daq.resolution_bits);
   impl_->pzt_dac = make_converter(daq.pzt_out, daq.resolution_bits);
   impl_->substeps.resize(static_cast<std::size_t>(whole));
+  // Unprepared, step_period sub-steps one by one.
+  if (options.lift_periods && whole <= SimPlant::kMaxLiftedSubsteps) {
+    impl_->plant.prepare_period(static_cast<int>(whole));
+  }
   // The held outputs start at what a 0 V write produces (half an LSB off zero on a bipolar
   // range, as on the real card after make_safe()).
   double vm = 0.0;

@@ -204,4 +204,65 @@ void SimPlant::step(double v_m, double v_p) noexcept {
   ++steps_;
 }
 
+void SimPlant::prepare_period(int substeps) {
+  if (substeps < 1 || substeps > kMaxLiftedSubsteps) {
+    throw std::invalid_argument("SimPlant::prepare_period: substeps (" + std::to_string(substeps) +
+                                ") must be in 1.." + std::to_string(kMaxLiftedSubsteps));
+  }
+  const Eigen::Index ns = x_.size();
+  const Eigen::Index n = substeps;
+  lift_out_.resize(2 * n, ns);
+  lift_in_.resize(2 * n, 2);
+  Eigen::MatrixXd power = Eigen::MatrixXd::Identity(ns, ns);  // Ad^j
+  Eigen::MatrixXd held = Eigen::MatrixXd::Zero(ns, 2);        // S_j
+  Eigen::MatrixXd next(ns, ns);
+  Eigen::MatrixXd next_held(ns, 2);
+  for (Eigen::Index j = 0; j < n; ++j) {
+    next.noalias() = zoh_.Ad * power;
+    power.swap(next);
+    next_held.noalias() = zoh_.Ad * held;
+    held = next_held + zoh_.Bd;
+    lift_out_.row(2 * j) = power.row(0);
+    lift_out_.row(2 * j + 1).noalias() = tip_row_ * power;
+    lift_in_.row(2 * j) = held.row(0);
+    lift_in_.row(2 * j + 1).noalias() = tip_row_ * held;
+  }
+  lift_A_ = power;
+  lift_B_ = held;
+  lift_y_ = Eigen::VectorXd::Zero(2 * n);
+  lift_n_ = n;
+}
+
+void SimPlant::step_period(double v_m, double v_p, std::span<PlantTruth> out) noexcept {
+  const auto n = static_cast<std::uint64_t>(out.size());
+  if (n == 0) return;
+  // The disturbance is per sub-step: lifted only if every sub-step of the period has the same.
+  const bool disturbed_first = steps_ >= disturbance_start_step_;
+  const bool disturbed_last = steps_ + n - 1 >= disturbance_start_step_;
+  if (nonlinear_ || static_cast<Eigen::Index>(n) != lift_n_ || disturbed_first != disturbed_last) {
+    for (PlantTruth& t : out) {
+      step(v_m, v_p);
+      t = truth();
+    }
+    return;
+  }
+  if (!std::isfinite(v_m)) v_m = 0.0;
+  if (!std::isfinite(v_p)) v_p = 0.0;
+  const double vm = v_m + (disturbed_first ? disturbance_v_ : 0.0);
+  applied_vm_ = vm;
+  applied_vp_ = v_p;
+  const Eigen::Vector2d u(vm, v_p);
+  lift_y_.noalias() = lift_out_ * x_;
+  lift_y_.noalias() += lift_in_ * u;
+  next_.noalias() = lift_A_ * x_;
+  next_.noalias() += lift_B_ * u;
+  x_.swap(next_);
+  for (std::uint64_t k = 0; k < n; ++k) {
+    const auto r = static_cast<Eigen::Index>(2 * k);
+    out[k] = PlantTruth{static_cast<double>(steps_ + k + 1) * substep_s_, lift_y_(r),
+                        lift_y_(r + 1), vm, v_p};
+  }
+  steps_ += n;
+}
+
 }  // namespace flexctl::hal

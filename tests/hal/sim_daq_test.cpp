@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 #include <string>
@@ -67,6 +68,37 @@ TEST_F(SimDaqTest, FirstReadSamplesTheInitialStateThenEachReadAdvancesOnePeriod)
   for (int k = 0; k < 98; ++k) ASSERT_EQ(daq.read(in), IoStatus::kOk);
   EXPECT_NEAR(daq.time_s(), 99 * kPeriod, 1e-12);  // sample count x period, no clock
   EXPECT_NEAR(daq.plant().t_s(), 0.99, 1e-12);
+}
+
+// Lifted periods (the default) and sub-stepped ones are the same plant: every sub-step's truth
+// agrees to round-off over 10 s of changing outputs (SimPlant.LiftedPeriodEqualsItsSubSteps
+// bounds the lift itself). They are not bit for bit the same, which shows the default lifts.
+TEST_F(SimDaqTest, LiftedAndSubSteppedPeriodsGiveTheSameTruth) {
+  SimDaq lifted = make();
+  SimDaq stepped(model_, unit_amplifiers(), DaqParams{}, SimParams{}, kPeriod,
+                 {.lift_periods = false});
+  DaqInputs in;
+  DaqOutputs applied;
+  double peak = 0.0, diff = 0.0;
+  for (int k = 0; k <= 1000; ++k) {
+    ASSERT_EQ(lifted.read(in), IoStatus::kOk);
+    ASSERT_EQ(stepped.read(in), IoStatus::kOk);
+    ASSERT_EQ(lifted.substeps().size(), stepped.substeps().size());
+    for (std::size_t j = 0; j < lifted.substeps().size(); ++j) {
+      const PlantTruth& a = lifted.substeps()[j];
+      const PlantTruth& b = stepped.substeps()[j];
+      ASSERT_EQ(a.t_s, b.t_s);
+      ASSERT_EQ(a.v_m_v, b.v_m_v);
+      peak = std::max(peak, std::abs(b.tip_m));
+      diff = std::max(diff, std::abs(a.tip_m - b.tip_m));
+    }
+    const DaqOutputs u{2.0 * std::sin(0.05 * k), 9.0 * std::cos(0.11 * k)};
+    (void)lifted.write(u, applied);
+    (void)stepped.write(u, applied);
+  }
+  ASSERT_GT(peak, 0.0);
+  EXPECT_LT(diff, 1e-12 * peak);
+  EXPECT_GT(diff, 0.0);
 }
 
 TEST_F(SimDaqTest, InputsAndOutputsAreQuantisedToOneLsb) {

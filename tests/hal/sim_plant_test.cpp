@@ -5,6 +5,8 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Core>
+#include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <random>
@@ -196,6 +198,102 @@ TEST(SimPlant, MotorDisturbanceIsAddedFromItsStartTime) {
   EXPECT_GT(plant.theta_rad(), 0.0);
 }
 
+// Drives `sequential` with step() and truth(), `lifted` with step_period, through `periods`
+// periods of 10 sub-steps with random held inputs; returns the largest difference of theta
+// and of w(L) relative to their peaks, and checks what must agree exactly (times, inputs).
+std::array<double, 2> lifted_vs_sequential(SimPlant& sequential, SimPlant& lifted, int periods,
+                                           unsigned seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> motor(-5.0, 5.0);
+  std::uniform_real_distribution<double> pzt(-200.0, 200.0);
+  std::array<PlantTruth, 10> out{};
+  double theta_peak = 0.0, tip_peak = 0.0, theta_diff = 0.0, tip_diff = 0.0;
+  for (int period = 0; period < periods; ++period) {
+    const double vm = motor(rng);
+    const double vp = pzt(rng);
+    lifted.step_period(vm, vp, out);
+    for (std::size_t j = 0; j < out.size(); ++j) {
+      sequential.step(vm, vp);
+      const PlantTruth ref = sequential.truth();
+      EXPECT_EQ(out[j].t_s, ref.t_s);
+      EXPECT_EQ(out[j].v_m_v, ref.v_m_v);
+      EXPECT_EQ(out[j].v_p_v, ref.v_p_v);
+      theta_peak = std::max(theta_peak, std::abs(ref.theta_rad));
+      tip_peak = std::max(tip_peak, std::abs(ref.tip_m));
+      theta_diff = std::max(theta_diff, std::abs(out[j].theta_rad - ref.theta_rad));
+      tip_diff = std::max(tip_diff, std::abs(out[j].tip_m - ref.tip_m));
+    }
+  }
+  EXPECT_EQ(lifted.steps(), sequential.steps());
+  EXPECT_EQ(lifted.theta_rad(), out.back().theta_rad);  // the state is the last sub-step's
+  return {theta_diff / theta_peak, tip_diff / tip_peak};
+}
+
+// The lifted period is n sub-steps in one step: Ad^j and S_j are products of the sub-step's
+// own matrices, so over 20 s it agrees with sub-stepping to round-off, which a plant with an
+// integrator (the hub angle) accumulates at most linearly: 1.3e-14 relative was measured over
+// 2000 periods; the bound leaves two orders of magnitude for other compilers and CPUs.
+constexpr double kLiftedTol = 1e-12;
+
+TEST(SimPlant, LiftedPeriodEqualsItsSubSteps) {
+  const BeamModel model(paper_plant());
+  SimPlant sequential(model, SimParams{});
+  SimPlant lifted(model, SimParams{});
+  lifted.prepare_period(10);
+  const auto rel = lifted_vs_sequential(sequential, lifted, 2000, 11);
+  std::printf("lifted vs sub-steps over 20 s: theta %.3g, tip %.3g relative\n", rel[0], rel[1]);
+  EXPECT_LT(rel[0], kLiftedTol);
+  EXPECT_LT(rel[1], kLiftedTol);
+  EXPECT_TRUE(near_relative(lifted.state(), sequential.state(), kLiftedTol));
+}
+
+// Where the lift does not apply, step_period is exactly the sub-steps: on the nonlinear path,
+// for a count other than the prepared one, and in the period in which the motor disturbance
+// starts (it applies from a sub-step, not from a period).
+TEST(SimPlant, StepPeriodFallsBackToSubStepsWhereTheLiftDoesNotApply) {
+  PlantParams p = paper_plant();
+  p.gear.backlash_rad = 0.01;
+  const BeamModel gear_model(p);
+  SimPlant gear_seq(gear_model, SimParams{});
+  SimPlant gear_lift(gear_model, SimParams{});
+  gear_lift.prepare_period(10);
+  ASSERT_TRUE(gear_lift.nonlinear());
+  const auto gear = lifted_vs_sequential(gear_seq, gear_lift, 300, 5);
+  EXPECT_EQ(gear[0], 0.0);
+  EXPECT_EQ(gear[1], 0.0);
+
+  const BeamModel model(paper_plant());
+  SimPlant other_seq(model, SimParams{});
+  SimPlant other_lift(model, SimParams{});
+  other_lift.prepare_period(5);  // prepared for 5, driven with 10
+  const auto other = lifted_vs_sequential(other_seq, other_lift, 300, 6);
+  EXPECT_EQ(other[0], 0.0);
+  EXPECT_EQ(other[1], 0.0);
+
+  SimParams sim;
+  sim.motor_disturbance_v = 0.75;
+  sim.motor_disturbance_start_s = 0.505;  // sub-step 505, inside period 50
+  SimPlant dist_seq(model, sim);
+  SimPlant dist_lift(model, sim);
+  dist_lift.prepare_period(10);
+  std::array<PlantTruth, 10> out{};
+  for (int period = 0; period < 50; ++period) dist_lift.step_period(0.0, 0.0, out);
+  for (int k = 0; k < 500; ++k) dist_seq.step(0.0, 0.0);
+  dist_lift.step_period(0.0, 0.0, out);
+  for (std::size_t j = 0; j < out.size(); ++j) {
+    dist_seq.step(0.0, 0.0);
+    EXPECT_EQ(out[j].v_m_v, j < 5 ? 0.0 : 0.75) << j;
+    EXPECT_EQ(out[j].theta_rad, dist_seq.theta_rad()) << j;
+  }
+  // Afterwards every period is disturbed throughout: lifted again, with the disturbance.
+  dist_lift.step_period(0.0, 0.0, out);
+  EXPECT_EQ(out.front().v_m_v, 0.75);
+  EXPECT_GT(out.back().theta_rad, out.front().theta_rad);
+
+  EXPECT_THROW(other_lift.prepare_period(0), std::invalid_argument);
+  EXPECT_THROW(other_lift.prepare_period(SimPlant::kMaxLiftedSubsteps + 1), std::invalid_argument);
+}
+
 TEST(SimPlant, StepIsAllocationFreeOnBothPaths) {
   ASSERT_TRUE(flexctl::test::allocation_counter_works());
   PlantParams p = paper_plant();
@@ -206,10 +304,17 @@ TEST(SimPlant, StepIsAllocationFreeOnBothPaths) {
   SimPlant a(linear_model, SimParams{});
   SimPlant b(nonlinear_model, SimParams{});
   ASSERT_TRUE(b.nonlinear());
+  a.prepare_period(10);
+  b.prepare_period(10);
+  std::array<PlantTruth, 10> out{};
   const flexctl::test::AllocationCounter counter;
   for (int k = 0; k < 10000; ++k) {
     a.step(1.0, 10.0);
     b.step(1.0, 10.0);
+    if (k % 10 == 0) {
+      a.step_period(1.0, 10.0, out);
+      b.step_period(1.0, 10.0, out);
+    }
   }
   EXPECT_EQ(counter.count(), 0u);
   EXPECT_TRUE(std::isfinite(b.theta_rad()));

@@ -58,7 +58,9 @@ std::vector<Row> run_paper_simulation() {
     mpc::ControllerParams params = cfg.controller;
     params.scheme = k;
     const auto scheme = mpc::make_scheme(params, models, ts, theta_sp_v);
-    hal::SimDaq daq(plant, cfg.amplifiers, cfg.daq, cfg.sim, ts);
+    // Sub-stepped, as the plant ran when the golden data were written: lifted periods change
+    // the plant's round-off, which the closed loop carries to ~1e-9 of the outputs.
+    hal::SimDaq daq(plant, cfg.amplifiers, cfg.daq, cfg.sim, ts, {.lift_periods = false});
     hal::DaqInputs in;
     mpc::Vec2 u{};
     for (int n = 0; n <= kSamples; ++n) {

@@ -35,12 +35,20 @@ namespace flexctl::hal {
 ///   kSlowRead returns kTimeout, or sleeps `slow_read_ms` and answers when real-time.
 /// - The plant is a SimPlant (exact ZOH, or RK4 with gear nonlinearities); the motor
 ///   disturbance is added at the motor inside it.
+/// Construction options of SimDaq beyond the configuration.
+struct SimDaqOptions {
+  /// Advance each period in one lifted step (SimPlant::step_period) instead of sub-step by
+  /// sub-step: the same plant up to round-off, at about a quarter of the work. Off only to
+  /// reproduce, bit for bit, data written by sub-stepping (the paper golden test).
+  bool lift_periods = true;
+};
+
 class SimDaq final : public Daq {
  public:
   /// @throws std::invalid_argument on a period that is not a whole number of sub-steps, bad
   /// ranges or bad noise settings.
   SimDaq(const BeamModel& model, const AmplifiersParams& amplifiers, const DaqParams& daq,
-         const SimParams& sim, double period_s);
+         const SimParams& sim, double period_s, const SimDaqOptions& options = {});
   ~SimDaq() override;
 
   /// Truth at each sub-step of the last advanced period, oldest first (the state at the end of

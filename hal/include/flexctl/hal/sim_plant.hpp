@@ -6,6 +6,7 @@
 
 #include <Eigen/Core>
 #include <cstdint>
+#include <span>
 
 #include "flexctl/hal/beam_model.hpp"
 #include "flexctl/hal/plant_params.hpp"
@@ -68,6 +69,8 @@ class SimPlant {
   static constexpr double kRk4StepBound = 0.25;
   /// Largest h |lambda| over its non-oscillatory poles (stability only; RK4's limit is 2.78) [-].
   static constexpr double kRk4DampedStepBound = 2.0;
+  /// Most sub-steps prepare_period lifts (its matrices grow with the count).
+  static constexpr int kMaxLiftedSubsteps = 1000;
 
   /// Uses `sim.substep_ms`, `sim.motor_disturbance_v`, `sim.motor_disturbance_start_s` and
   /// `model.params().gear`. Not real-time safe (allocates, computes the matrix exponential).
@@ -81,6 +84,21 @@ class SimPlant {
   /// Non-finite inputs are treated as 0 V (the DAQ wrapper never passes them).
   /// @note Real-time safe: noexcept, allocation-free.
   void step(double v_m, double v_p) noexcept;
+
+  /// Precomputes the lifted form of `substeps` linear sub-steps with inputs held, which
+  /// step_period uses to advance a whole sample period in one step. Setup: allocates (the 2
+  /// rows of each sub-step's truth, ~2 x substeps x (n + 2) doubles). No effect on the
+  /// nonlinear path. @throws std::invalid_argument unless 1 <= substeps <= kMaxLiftedSubsteps.
+  void prepare_period(int substeps);
+
+  /// Advances out.size() sub-steps with v_m [V] (before the disturbance) and v_p [V] held and
+  /// writes the truth after each to out: what out.size() calls of step() and truth() give, up to
+  /// rounding. On the linear path with the prepared count it lifts the period: with
+  /// S_j = sum_{i<j} Ad^i Bd, [theta; w(L)] after sub-step j is [e_0; tip] (Ad^j x + S_j u) and
+  /// the state after n is Ad^n x + S_n u, about a quarter of the work of n sub-steps. Otherwise
+  /// (nonlinear path, another count, the motor disturbance starting inside the period) it steps
+  /// one by one. @note Real-time safe: noexcept, allocation-free.
+  void step_period(double v_m, double v_p, std::span<PlantTruth> out) noexcept;
 
   /// Time of the current state [s]. @note Real-time safe.
   [[nodiscard]] double t_s() const noexcept { return static_cast<double>(steps_) * substep_s_; }
@@ -138,6 +156,14 @@ class SimPlant {
   Eigen::RowVectorXd tip_row_;
   Eigen::VectorXd x_;
   Eigen::VectorXd next_;
+
+  // Lifted period (prepare_period); empty until prepared.
+  Eigen::Index lift_n_ = 0;   // sub-steps per lifted period
+  Eigen::MatrixXd lift_out_;  // 2 lift_n_ x n: rows 2(j-1), 2j-1: e_0^T Ad^j, tip Ad^j
+  Eigen::MatrixXd lift_in_;   // 2 lift_n_ x 2: the same rows of S_j
+  Eigen::MatrixXd lift_A_;    // n x n: Ad^lift_n_
+  Eigen::MatrixXd lift_B_;    // n x 2: S_lift_n_
+  Eigen::VectorXd lift_y_;    // 2 lift_n_: work space of step_period
 
   // Nonlinear path.
   bool nonlinear_ = false;
