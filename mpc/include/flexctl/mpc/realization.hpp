@@ -105,7 +105,7 @@ struct Realization {
 
 /// Memo of `realize` for setups that realise the same step models more than once: every
 /// motor-driving controller of NC, MC, PC and MP realises the same theta <- v_m model, and one
-/// ERA costs a Hankel SVD (150 x 150 per CV and MV block). A hit returns a copy of the stored
+/// ERA costs a Hankel SVD (50 x 150 blocks of CV x MV). A hit returns a copy of the stored
 /// result, bit for bit what `realize` would return again (the inputs compare equal exactly).
 /// Lifecycle: one per setup pass (e.g. one `flexctl simulate`). Thread-safe: a caller that asks
 /// for models another thread is realising waits for that result; different models are realised
