@@ -147,8 +147,10 @@ MetricsAccumulator::MetricsAccumulator(double dt_s, double setpoint_deg,
   }
   tip_mm_.reserve(expected_samples + 2 * kMaxPad);
   // The last second holds 1 / dt + 1 grid samples; one more covers the slack of at_or_after,
-  // and one more makes the oldest kept sample provably outside it (checked in finish).
-  const auto ring = static_cast<std::size_t>(std::ceil(1.0 / dt_s)) + 3;
+  // and one more makes the oldest kept sample provably outside it (checked in finish). A run
+  // expected to be shorter needs no more than its own samples.
+  const auto ring = static_cast<std::size_t>(
+      std::min(std::ceil(1.0 / dt_s) + 3.0, static_cast<double>(expected_samples) + 3.0));
   ring_t_.assign(ring, 0.0);
   ring_theta_.assign(ring, 0.0);
 }

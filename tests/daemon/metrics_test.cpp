@@ -172,6 +172,14 @@ TEST(MetricsTest, MisuseIsAnError) {
   MetricsAccumulator dense(1e-2, 45.0, 1000);
   for (int i = 0; i < 1000; ++i) dense.push(i * 5e-3, 1.0, 0.0, 0.0, 0.0);
   EXPECT_THROW((void)dense.finish(), std::logic_error);
+  // So is a run far longer than announced when it was announced shorter than a second.
+  MetricsAccumulator longer(1e-3, 45.0, 10);
+  for (int i = 0; i < 2000; ++i) longer.push(i * 1e-3, 1.0, 0.0, 0.0, 0.0);
+  EXPECT_THROW((void)longer.finish(), std::logic_error);
+  // Announced short and pushed as announced: exact.
+  MetricsAccumulator exact(1e-3, 45.0, 10);
+  for (int i = 0; i < 10; ++i) exact.push(i * 1e-3, static_cast<double>(i), 0.0, 0.0, 0.0);
+  EXPECT_EQ(exact.finish().theta_final_deg, 4.5);
 }
 
 }  // namespace

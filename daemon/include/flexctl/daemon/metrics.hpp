@@ -45,7 +45,8 @@ struct RunMetrics {
 class MetricsAccumulator {
  public:
   /// dt_s: sample spacing [s] (> 0); setpoint_deg: joint-angle setpoint [deg]; memory for
-  /// expected_samples samples is reserved up front. @throws std::invalid_argument if dt_s <= 0.
+  /// expected_samples samples is reserved up front (more may be pushed; finish() refuses a run
+  /// whose last second then overflowed the ring). @throws std::invalid_argument if dt_s <= 0.
   MetricsAccumulator(double dt_s, double setpoint_deg, std::size_t expected_samples);
 
   /// One sample: time [s], true joint angle [deg], tip deflection [mm], motor and PZT voltages
