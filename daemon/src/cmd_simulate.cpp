@@ -137,7 +137,7 @@ int cmd_simulate(const config::Config& cfg, const SimulateOptions& opt) {
   }
   if (!opt.out_dir.empty()) std::filesystem::create_directories(opt.out_dir);
   // Every scheme allocates and frees the same large blocks (step models, ERA work space, the
-  // sub-step trace); keeping them mapped saves about a third of the run's CPU in page faults.
+  // metrics' tip store); keeping them mapped saves about a third of the run's CPU in page faults.
   rt::retain_freed_heap();
   const hal::BeamModel plant(cfg.plant);
   const mpc::PlantStepModels models = step_models_for(cfg, plant, opt.model_path);

@@ -150,14 +150,18 @@ const CycleRecord& ControlCycle::step(const CycleInput& in) noexcept {
   if (before != SupervisorState::kFault && supervisor_.state() == SupervisorState::kFault) {
     note_fault(before, in.sample, in.t_s);
   }
-  r.state = supervisor_.state();
-  r.fault = supervisor_.fault();
   if (options_.clock != nullptr) {
     r.compute_us = static_cast<double>(options_.clock() - in.wake_ns) * kNsToUs;
   }
+  publish(r);
+  return r;
+}
+
+void ControlCycle::publish(CycleRecord& r) noexcept {
+  r.state = supervisor_.state();
+  r.fault = supervisor_.fault();
   history_.push(r);
   if (options_.telemetry != nullptr) (void)options_.telemetry->try_push(r);
-  return r;
 }
 
 hal::IoStatus ControlCycle::make_safe() noexcept { return daq_.make_safe(); }
@@ -175,10 +179,7 @@ void ControlCycle::trip(const FaultInfo& info, std::uint64_t sample, double t_s)
   r.t_s = t_s;
   r.y = {CycleRecord::kNaN, CycleRecord::kNaN};
   r.write_status = zero_outputs(daq_, r.u_applied);
-  r.state = supervisor_.state();
-  r.fault = supervisor_.fault();
-  history_.push(r);
-  if (options_.telemetry != nullptr) (void)options_.telemetry->try_push(r);
+  publish(r);
 }
 
 }  // namespace flexctl::daemon

@@ -139,7 +139,7 @@ std::optional<double> log_decrement_damping_pct(const std::vector<double>& x, st
 
 MetricsAccumulator::MetricsAccumulator(double dt_s, double setpoint_deg,
                                        std::size_t expected_samples)
-    : dt_s_(dt_s), setpoint_deg_(setpoint_deg) {
+    : dt_s_(dt_s), setpoint_deg_(setpoint_deg), target_deg_(0.98 * setpoint_deg) {
   if (!(dt_s > 0.0) || !std::isfinite(dt_s)) {
     throw std::invalid_argument(
         "metrics: sample spacing must be a positive number of seconds, got " +
@@ -161,9 +161,8 @@ void MetricsAccumulator::push(double t_s, double theta_deg, double tip_mm, doubl
   tip_mm_.push_back(tip_mm);
   if (!i14_ && at_or_after(t_s, 14.0)) i14_ = i;
   if (!i15_ && at_or_after(t_s, 15.0)) i15_ = i;
-  const double target = 0.98 * setpoint_deg_;
-  if (!rotation_ && ((setpoint_deg_ >= 0.0 && theta_deg >= target) ||
-                     (setpoint_deg_ < 0.0 && theta_deg <= target))) {
+  if (!rotation_ && ((setpoint_deg_ >= 0.0 && theta_deg >= target_deg_) ||
+                     (setpoint_deg_ < 0.0 && theta_deg <= target_deg_))) {
     rotation_ = i;
     rotation_t_s_ = t_s;
   }

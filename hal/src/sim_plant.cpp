@@ -186,19 +186,22 @@ void SimPlant::rk4_step(double h, double v_m, double v_p) noexcept {
   motor_rate_ = mr + (h / 6.0) * (r1 + 2.0 * r2 + 2.0 * r3 + r4);
 }
 
+void SimPlant::apply_inputs(double v_m, double v_p) noexcept {
+  applied_vm_ = (std::isfinite(v_m) ? v_m : 0.0) + (disturbed(steps_) ? disturbance_v_ : 0.0);
+  applied_vp_ = std::isfinite(v_p) ? v_p : 0.0;
+}
+
 void SimPlant::step(double v_m, double v_p) noexcept {
-  if (!std::isfinite(v_m)) v_m = 0.0;
-  if (!std::isfinite(v_p)) v_p = 0.0;
-  const double vm = v_m + (steps_ >= disturbance_start_step_ ? disturbance_v_ : 0.0);
-  applied_vm_ = vm;
-  applied_vp_ = v_p;
+  apply_inputs(v_m, v_p);
+  const double vm = applied_vm_;
+  const double vp = applied_vp_;
   if (nonlinear_) {
     const double h = substep_s_ / rk4_steps_;
-    for (int k = 0; k < rk4_steps_; ++k) rk4_step(h, vm, v_p);
+    for (int k = 0; k < rk4_steps_; ++k) rk4_step(h, vm, vp);
   } else {
     next_.noalias() = zoh_.Ad * x_;
     next_.noalias() += zoh_.Bd.col(kMotorInput) * vm;
-    next_.noalias() += zoh_.Bd.col(kPztInput) * v_p;
+    next_.noalias() += zoh_.Bd.col(kPztInput) * vp;
     x_.swap(next_);
   }
   ++steps_;
@@ -237,21 +240,16 @@ void SimPlant::step_period(double v_m, double v_p, std::span<PlantTruth> out) no
   const auto n = static_cast<std::uint64_t>(out.size());
   if (n == 0) return;
   // The disturbance is per sub-step: lifted only if every sub-step of the period has the same.
-  const bool disturbed_first = steps_ >= disturbance_start_step_;
-  const bool disturbed_last = steps_ + n - 1 >= disturbance_start_step_;
-  if (nonlinear_ || static_cast<Eigen::Index>(n) != lift_n_ || disturbed_first != disturbed_last) {
+  if (nonlinear_ || static_cast<Eigen::Index>(n) != lift_n_ ||
+      disturbed(steps_) != disturbed(steps_ + n - 1)) {
     for (PlantTruth& t : out) {
       step(v_m, v_p);
       t = truth();
     }
     return;
   }
-  if (!std::isfinite(v_m)) v_m = 0.0;
-  if (!std::isfinite(v_p)) v_p = 0.0;
-  const double vm = v_m + (disturbed_first ? disturbance_v_ : 0.0);
-  applied_vm_ = vm;
-  applied_vp_ = v_p;
-  const Eigen::Vector2d u(vm, v_p);
+  apply_inputs(v_m, v_p);
+  const Eigen::Vector2d u(applied_vm_, applied_vp_);
   lift_y_.noalias() = lift_out_ * x_;
   lift_y_.noalias() += lift_in_ * u;
   next_.noalias() = lift_A_ * x_;
@@ -260,7 +258,7 @@ void SimPlant::step_period(double v_m, double v_p, std::span<PlantTruth> out) no
   for (std::uint64_t k = 0; k < n; ++k) {
     const auto r = static_cast<Eigen::Index>(2 * k);
     out[k] = PlantTruth{static_cast<double>(steps_ + k + 1) * substep_s_, lift_y_(r),
-                        lift_y_(r + 1), vm, v_p};
+                        lift_y_(r + 1), applied_vm_, applied_vp_};
   }
   steps_ += n;
 }

@@ -113,12 +113,18 @@ VibrationMode pole_mode(std::complex<double> p, double ts_s) noexcept {
   return m;
 }
 
-ClosedLoop build_closed_loop(const ControllerParams& params, const PlantStepModels& models,
-                             double ts_s, const DiscretePlant& plant,
-                             const std::vector<Realization>& realizations,
-                             const std::vector<ControllerObserver>& observers) {
+namespace {
+
+const DisturbanceObserver* observer_of(const std::vector<ControllerObserver>& observers,
+                                       std::size_t c) noexcept {
+  return observers.empty() ? nullptr : observers[c].observer.get();
+}
+
+/// build_closed_loop on the scheme's DmcModels (build_scheme_models), built once by the caller.
+ClosedLoop closed_loop(const ControllerParams& params, const std::vector<DmcModel>& dms,
+                       const DiscretePlant& plant, const std::vector<Realization>& realizations,
+                       const std::vector<ControllerObserver>& observers) {
   const std::vector<SchemeController> ctrls = scheme_controllers(params.scheme);
-  const std::vector<DmcModel> dms = build_scheme_models(params, models, ts_s);
   const Eigen::Index np = plant.A.rows();
   if (np == 0 || plant.A.cols() != np || plant.B.rows() != np || plant.B.cols() != 2 ||
       plant.C.rows() != 2 || plant.C.cols() != np) {
@@ -138,9 +144,6 @@ ClosedLoop build_closed_loop(const ControllerParams& params, const PlantStepMode
                                 " has " + std::to_string(ctrls.size()) + " controllers but " +
                                 std::to_string(observers.size()) + " observer entries were given");
   }
-  auto observer_of = [&](std::size_t c) -> const DisturbanceObserver* {
-    return observers.empty() ? nullptr : observers[c].observer.get();
-  };
   ClosedLoop L;
   L.plant_states = np;
   std::array<int, 2> pos{-1, -1};
@@ -171,7 +174,7 @@ ClosedLoop build_closed_loop(const ControllerParams& params, const PlantStepMode
     N += r.order();
   }
   for (std::size_t c = 0; c < ctrls.size(); ++c) {
-    const DisturbanceObserver* o = observer_of(c);
+    const DisturbanceObserver* o = observer_of(observers, c);
     if (o == nullptr) {
       L.observer_offset.push_back(-1);
       continue;
@@ -233,7 +236,7 @@ ClosedLoop build_closed_loop(const ControllerParams& params, const PlantStepMode
     U.middleCols(L.model_offset[c], n) += TcT * Gh;
     U.middleCols(L.u_offset, nd) += TcT * Gu;
     V += TcT * Gsp;
-    if (const DisturbanceObserver* o = observer_of(c)) {
+    if (const DisturbanceObserver* o = observer_of(observers, c)) {
       // x(t|t) = Kx x_o + M r with r = Ro X; the observed rows of f gain Delta x(t|t).
       const Eigen::MatrixXd& F = o->prediction_matrix();
       const Eigen::Index na = o->augmented_a().rows();
@@ -272,7 +275,7 @@ ClosedLoop build_closed_loop(const ControllerParams& params, const PlantStepMode
     }
   }
   for (std::size_t c = 0; c < ctrls.size(); ++c) {
-    const DisturbanceObserver* o = observer_of(c);
+    const DisturbanceObserver* o = observer_of(observers, c);
     if (o == nullptr) continue;
     // x_o+ = Aa x(t|t): the known moves are already in the profile, so u does not drive it.
     const Eigen::MatrixXd& Aa = o->augmented_a();
@@ -303,24 +306,15 @@ ClosedLoop build_closed_loop(const ControllerParams& params, const PlantStepMode
   return L;
 }
 
-AnalysisResult analyze(const ControllerParams& params, const PlantStepModels& models, double ts_s,
-                       const DiscretePlant& plant, const RealizationOptions& options,
-                       const ObserverSetup& observer) {
-  const std::vector<DmcModel> dms = build_scheme_models(params, models, ts_s);
-  std::vector<Realization> rs;
-  rs.reserve(dms.size());
-  for (const DmcModel& dm : dms) rs.push_back(realize(dm, ts_s, options));
-  return analyze(params, models, ts_s, plant, std::move(rs), observer);
-}
-
-AnalysisResult analyze(const ControllerParams& params, const PlantStepModels& models, double ts_s,
-                       const DiscretePlant& plant, std::vector<Realization> realizations,
-                       const ObserverSetup& observer) {
+/// analyze on the scheme's DmcModels, built once by the caller.
+AnalysisResult analyze_models(const ControllerParams& params, const std::vector<DmcModel>& dms,
+                              double ts_s, const DiscretePlant& plant,
+                              std::vector<Realization> realizations,
+                              const ObserverSetup& observer) {
   AnalysisResult res;
   const std::vector<SchemeController> ctrls = scheme_controllers(params.scheme);
   std::vector<ControllerObserver> observers;
   if (params.correction == Correction::kObserver) {
-    const std::vector<DmcModel> dms = build_scheme_models(params, models, ts_s);
     for (std::size_t c = 0; c < ctrls.size(); ++c) {
       observers.push_back(make_controller_observer(params, ctrls[c], dms[c], ts_s, observer));
       if (const DisturbanceObserver* o = observers.back().observer.get()) {
@@ -330,7 +324,7 @@ AnalysisResult analyze(const ControllerParams& params, const PlantStepModels& mo
       }
     }
   }
-  res.loop = build_closed_loop(params, models, ts_s, plant, realizations, observers);
+  res.loop = closed_loop(params, dms, plant, realizations, observers);
   const ClosedLoop& L = res.loop;
   const Eigen::Index N = L.A.rows();
   const Eigen::Index np = L.plant_states;
@@ -356,7 +350,7 @@ AnalysisResult analyze(const ControllerParams& params, const PlantStepModels& mo
   std::vector<Eigen::VectorXd> offsets;
   for (std::size_t c = 0; c < realizations.size(); ++c) {
     const Realization& r = realizations[c];
-    const DisturbanceObserver* o = observers.empty() ? nullptr : observers[c].observer.get();
+    const DisturbanceObserver* o = observer_of(observers, c);
     // Integrator states of the observer's z: unit columns of its augmented A.
     std::vector<Eigen::Index> obs_int;
     if (o != nullptr) {
@@ -425,6 +419,33 @@ AnalysisResult analyze(const ControllerParams& params, const PlantStepModels& mo
   res.stable = res.spectral_radius < 1.0 - kStabilityMargin;
   res.realizations = std::move(realizations);
   return res;
+}
+
+}  // namespace
+
+ClosedLoop build_closed_loop(const ControllerParams& params, const PlantStepModels& models,
+                             double ts_s, const DiscretePlant& plant,
+                             const std::vector<Realization>& realizations,
+                             const std::vector<ControllerObserver>& observers) {
+  return closed_loop(params, build_scheme_models(params, models, ts_s), plant, realizations,
+                     observers);
+}
+
+AnalysisResult analyze(const ControllerParams& params, const PlantStepModels& models, double ts_s,
+                       const DiscretePlant& plant, const RealizationOptions& options,
+                       const ObserverSetup& observer) {
+  const std::vector<DmcModel> dms = build_scheme_models(params, models, ts_s);
+  std::vector<Realization> rs;
+  rs.reserve(dms.size());
+  for (const DmcModel& dm : dms) rs.push_back(realize(dm, ts_s, options));
+  return analyze_models(params, dms, ts_s, plant, std::move(rs), observer);
+}
+
+AnalysisResult analyze(const ControllerParams& params, const PlantStepModels& models, double ts_s,
+                       const DiscretePlant& plant, std::vector<Realization> realizations,
+                       const ObserverSetup& observer) {
+  return analyze_models(params, build_scheme_models(params, models, ts_s), ts_s, plant,
+                        std::move(realizations), observer);
 }
 
 }  // namespace flexctl::mpc

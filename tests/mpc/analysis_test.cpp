@@ -36,6 +36,14 @@ DiscretePlant discrete(const hal::BeamModel& m) {
   return DiscretePlant{z.Ad, z.Bd, m.C()};
 }
 
+/// The plant the models do not describe: a 20 % heavier hub and twice the modal damping.
+hal::BeamModel mismatched_beam() {
+  hal::PlantParams pp;
+  pp.hub.inertia_kg_m2 *= 1.2;
+  pp.modal_damping = 0.02;
+  return hal::BeamModel(pp);
+}
+
 PlantStepModels exact_models(const hal::BeamModel& m) {
   PlantStepModels s;
   s.ts_s = kTs;
@@ -191,10 +199,7 @@ TEST_F(AnalysisTest, ClosedLoopEqualsTheFirSchemeForEveryScheme) {
 
 TEST_F(AnalysisTest, ClosedLoopEqualsTheFirSchemeOnAMismatchedPlant) {
   // The derivation holds for any plant: a heavier hub and twice the damping.
-  hal::PlantParams pp;
-  pp.hub.inertia_kg_m2 *= 1.2;
-  pp.modal_damping = 0.02;
-  const hal::BeamModel other(pp);
+  const hal::BeamModel other = mismatched_beam();
   const DiscretePlant plant = discrete(other);
   const SchemeKind kind = SchemeKind::kMP;
   const std::vector<Realization>& rs = defaults(kind).realizations;
@@ -237,10 +242,7 @@ TEST_F(AnalysisTest, ClosedLoopWithTheObserverEqualsTheFirSchemeOnExactAndMismat
   // On the exact plant the observer's input r = y - p0 stays 0 and the loop is the bias loop; on
   // a heavier, better damped plant r carries the mismatch, and the filter, its gain and its
   // corrections over the horizon are all in the loop.
-  hal::PlantParams pp;
-  pp.hub.inertia_kg_m2 *= 1.2;
-  pp.modal_damping = 0.02;
-  const hal::BeamModel other(pp);
+  const hal::BeamModel other = mismatched_beam();
   const DiscretePlant mismatched = discrete(other);
   for (const SchemeKind kind : kAllSchemes) {
     const std::vector<Realization>& rs = defaults(kind).realizations;
@@ -466,10 +468,7 @@ TEST_F(AnalysisTest, DominantVibrationPoleMatchesTheLogDecrementOfTheSimulatedTi
 }
 
 TEST_F(AnalysisTest, MismatchedModelsAreJudgedWithoutTheRigidBodyOffset) {
-  hal::PlantParams pp;
-  pp.hub.inertia_kg_m2 *= 1.2;
-  pp.modal_damping = 0.02;
-  const DiscretePlant plant = discrete(hal::BeamModel(pp));
+  const DiscretePlant plant = discrete(mismatched_beam());
   const AnalysisResult a = analyze(params_for(SchemeKind::kNC), *models_, kTs, plant,
                                    defaults(SchemeKind::kNC).realizations);
   EXPECT_FALSE(a.exact_models);

@@ -148,6 +148,8 @@ class ControlCycle {
 
  private:
   void note_fault(SupervisorState before, std::uint64_t sample, double t_s) noexcept;
+  // Stamps r with the supervisor's state and fault and hands it to the history and telemetry.
+  void publish(CycleRecord& r) noexcept;
 
   hal::Daq& daq_;
   std::optional<SchemeLaw> scheme_law_;  // set when built from a scheme

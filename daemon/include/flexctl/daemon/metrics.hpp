@@ -61,6 +61,7 @@ class MetricsAccumulator {
  private:
   double dt_s_;
   double setpoint_deg_;
+  double target_deg_;  // t98 level, 0.98 setpoint_deg_
   bool finished_ = false;
   std::size_t n_ = 0;
   std::vector<double> tip_mm_;

@@ -146,6 +146,12 @@ class SimPlant {
                   double v_p, Eigen::VectorXd& dx, double& d_motor_angle,
                   double& d_motor_rate) const noexcept;
   void rk4_step(double h, double v_m, double v_p) noexcept;
+  // Sets applied_vm_ and applied_vp_ for a sub-step starting at steps_: non-finite inputs as
+  // 0 V, the motor disturbance added once it has started.
+  void apply_inputs(double v_m, double v_p) noexcept;
+  [[nodiscard]] bool disturbed(std::uint64_t step) const noexcept {
+    return step >= disturbance_start_step_;
+  }
 
   Eigen::Index n_dof_ = 0;  // N + 1
   double substep_s_ = 1e-3;
