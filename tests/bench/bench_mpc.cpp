@@ -33,9 +33,9 @@
 #include <vector>
 
 #include "bench_clock.hpp"
+#include "flexctl/app/setup.hpp"
+#include "flexctl/app/simulate.hpp"
 #include "flexctl/config/config.hpp"
-#include "flexctl/daemon/setup.hpp"
-#include "flexctl/daemon/simulate.hpp"
 #include "flexctl/hal/beam_model.hpp"
 #include "flexctl/hal/sim_daq.hpp"
 #include "flexctl/hal/sim_plant.hpp"
@@ -66,8 +66,8 @@ const Setup& setup_of(const std::string& name) {
     if (name == "lab-rig") s.cfg.controller.constraints.enabled = false;
     if (name == "lab-rig-soft") s.cfg.controller.constraints.vibration_limit_v = 0.05;
     s.plant = std::make_unique<flexctl::hal::BeamModel>(s.cfg.plant);
-    s.models = flexctl::daemon::exact_step_models(*s.plant, flexctl::daemon::period_s(s.cfg),
-                                                  flexctl::daemon::model_length_samples(s.cfg));
+    s.models = flexctl::app::exact_step_models(*s.plant, flexctl::app::period_s(s.cfg),
+                                               flexctl::app::model_length_samples(s.cfg));
     it = cache.emplace(name, std::move(s)).first;
   }
   return it->second;
@@ -75,7 +75,7 @@ const Setup& setup_of(const std::string& name) {
 
 void scheme_update(benchmark::State& state, SchemeKind kind, std::string preset) {
   const Setup& s = setup_of(preset);
-  auto scheme = flexctl::daemon::build_scheme(s.cfg, kind, s.models);
+  auto scheme = flexctl::app::build_scheme(s.cfg, kind, s.models);
   scheme->reset({0.0, 0.0}, {0.0, 0.0});
   flexctl::mpc::Vec2 u{};
   std::uint64_t i = 0;
@@ -108,10 +108,10 @@ std::vector<Recorded> record_sequence(const Setup& s, SchemeKind kind) {
   flexctl::config::Config cfg = s.cfg;
   cfg.sim.motor_disturbance_v = 0.5;
   cfg.sim.motor_disturbance_start_s = 60.0;
-  const double ts = flexctl::daemon::period_s(cfg);
-  auto scheme = flexctl::daemon::build_scheme(cfg, kind, s.models);
+  const double ts = flexctl::app::period_s(cfg);
+  auto scheme = flexctl::app::build_scheme(cfg, kind, s.models);
   flexctl::hal::SimDaq daq(*s.plant, cfg.amplifiers, cfg.daq, cfg.sim, ts);
-  const double v_per_deg = flexctl::daemon::theta_setpoint_v(cfg) / cfg.motion.setpoint_deg;
+  const double v_per_deg = flexctl::app::theta_setpoint_v(cfg) / cfg.motion.setpoint_deg;
   std::vector<Recorded> seq;
   seq.reserve(kSequenceSamples);
   flexctl::hal::DaqInputs in;
@@ -136,7 +136,7 @@ std::vector<Recorded> record_sequence(const Setup& s, SchemeKind kind) {
 void scheme_sequence(benchmark::State& state, SchemeKind kind, std::string preset) {
   const Setup& s = setup_of(preset);
   const std::vector<Recorded> seq = record_sequence(s, kind);
-  auto scheme = flexctl::daemon::build_scheme(s.cfg, kind, s.models);
+  auto scheme = flexctl::app::build_scheme(s.cfg, kind, s.models);
   using flexctl::bench::Clock;
   const double overhead_s = flexctl::bench::clock_overhead_s();
   std::vector<double> best(seq.size(), 1.0);
@@ -178,8 +178,8 @@ void scheme_sequence(benchmark::State& state, SchemeKind kind, std::string prese
 void simulate_run(benchmark::State& state, SchemeKind kind) {
   const Setup& s = setup_of("paper-simulation");
   for (auto _ : state) {
-    auto r = flexctl::daemon::simulate(s.cfg, *s.plant, s.models, kind, 20.0, {}, {}, nullptr,
-                                       {.samples = false, .trace = false});
+    auto r = flexctl::app::simulate(s.cfg, *s.plant, s.models, kind, 20.0, {}, {}, nullptr,
+                                    {.samples = false, .trace = false});
     benchmark::DoNotOptimize(r.metrics.tip_max_14_15_mm);
   }
   state.counters["x_real_time"] = benchmark::Counter(20.0 * static_cast<double>(state.iterations()),
@@ -219,12 +219,12 @@ void simulate_all(benchmark::State& state, std::string preset) {
   double total_s = 0.0;
   for (auto _ : state) {
     const auto t0 = flexctl::bench::Clock::now();
-    const flexctl::mpc::PlantStepModels models = flexctl::daemon::exact_step_models(
-        *s.plant, flexctl::daemon::period_s(s.cfg), flexctl::daemon::model_length_samples(s.cfg));
+    const flexctl::mpc::PlantStepModels models = flexctl::app::exact_step_models(
+        *s.plant, flexctl::app::period_s(s.cfg), flexctl::app::model_length_samples(s.cfg));
     flexctl::mpc::RealizationCache realizations;
     for (const SchemeKind k : kSchemes) {
-      auto r = flexctl::daemon::simulate(s.cfg, *s.plant, models, k, 20.0, {}, {}, &realizations,
-                                         {.samples = false, .trace = false});
+      auto r = flexctl::app::simulate(s.cfg, *s.plant, models, k, 20.0, {}, {}, &realizations,
+                                      {.samples = false, .trace = false});
       benchmark::DoNotOptimize(r.metrics.tip_max_14_15_mm);
     }
     total_s += std::chrono::duration<double>(flexctl::bench::Clock::now() - t0).count();

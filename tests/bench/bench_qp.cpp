@@ -38,8 +38,8 @@
 #include <vector>
 
 #include "bench_clock.hpp"
+#include "flexctl/app/setup.hpp"
 #include "flexctl/config/config.hpp"
-#include "flexctl/daemon/setup.hpp"
 #include "flexctl/hal/beam_model.hpp"
 #include "flexctl/mpc/dmc_model.hpp"
 #include "flexctl/mpc/qp.hpp"
@@ -76,10 +76,10 @@ Sequence make_sequence(int nu) {
   req.preset = "lab-rig";
   const flexctl::config::Config cfg = flexctl::config::load(req);
   const flexctl::hal::BeamModel plant(cfg.plant);
-  const double ts = flexctl::daemon::period_s(cfg);
+  const double ts = flexctl::app::period_s(cfg);
   const flexctl::mpc::PlantStepModels models =
-      flexctl::daemon::exact_step_models(plant, ts, flexctl::daemon::model_length_samples(cfg));
-  const double sp45 = flexctl::daemon::theta_setpoint_v(cfg);  // V_theta at 45 deg
+      flexctl::app::exact_step_models(plant, ts, flexctl::app::model_length_samples(cfg));
+  const double sp45 = flexctl::app::theta_setpoint_v(cfg);  // V_theta at 45 deg
   const auto& pair = models.pair;
   const int n = 2 * nu;
 

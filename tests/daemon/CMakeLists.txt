@@ -1,48 +1,48 @@
 flexctl_add_test(daemon_supervisor_test
-  SOURCES supervisor_test.cpp
-  LIBS flexctl::daemon
+  SOURCES runtime/supervisor_test.cpp
+  LIBS flexctl::runtime
   LABELS unit)
 
 flexctl_add_test(daemon_cycle_test
-  SOURCES cycle_test.cpp
-  LIBS flexctl::daemon
+  SOURCES runtime/cycle_test.cpp
+  LIBS flexctl::runtime
   LABELS unit)
 
 flexctl_add_test(daemon_telemetry_test
-  SOURCES telemetry_test.cpp
-  LIBS flexctl::daemon
+  SOURCES runtime/telemetry_test.cpp
+  LIBS flexctl::runtime
   LABELS unit)
 
 flexctl_add_test(daemon_loop_test
-  SOURCES loop_test.cpp
-  LIBS flexctl::daemon
+  SOURCES runtime/loop_test.cpp
+  LIBS flexctl::runtime
   LABELS unit)
 
 flexctl_add_test(daemon_rt_test
-  SOURCES rt_test.cpp
-  LIBS flexctl::daemon
+  SOURCES runtime/rt_test.cpp
+  LIBS flexctl::runtime
   LABELS unit)
 
 flexctl_add_test(daemon_systemd_test
-  SOURCES systemd_test.cpp
-  LIBS flexctl::daemon
+  SOURCES app/systemd_test.cpp
+  LIBS flexctl::app
   LABELS unit)
 
 # The malloc interposer replaces the allocator of the whole executable: its own binary.
 flexctl_add_test(daemon_alloc_test
-  SOURCES alloc_test.cpp ${PROJECT_SOURCE_DIR}/tests/support/alloc_counter.cpp
-  LIBS flexctl::daemon
+  SOURCES runtime/alloc_test.cpp ${PROJECT_SOURCE_DIR}/tests/support/alloc_counter.cpp
+  LIBS flexctl::runtime
   LABELS unit)
 
 flexctl_add_test(daemon_analyze_test
-  SOURCES analyze_test.cpp
-  LIBS flexctl::daemon
+  SOURCES app/analyze_test.cpp
+  LIBS flexctl::app
   LABELS unit)
 add_dependencies(daemon_analyze_test flexctl)
 
 flexctl_add_test(daemon_service_test
-  SOURCES service_test.cpp
-  LIBS flexctl::daemon
+  SOURCES app/service_test.cpp
+  LIBS flexctl::app
   LABELS unit)
 
 # The real `flexctl run --backend sim` binary in real time, one ctest case per way a run ends
@@ -56,28 +56,37 @@ set(flexctl_run_e2e_cases
   safe_outputs)
 foreach(case ${flexctl_run_e2e_cases})
   add_test(NAME daemon_run_e2e_${case}
-    COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/run_e2e.py $<TARGET_FILE:flexctl>
+    COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/app/run_e2e.py $<TARGET_FILE:flexctl>
       ${case})
   set_tests_properties(daemon_run_e2e_${case} PROPERTIES LABELS "e2e" TIMEOUT 150)
 endforeach()
 add_test(NAME daemon_run_hil_60s
-  COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/run_e2e.py $<TARGET_FILE:flexctl>
+  COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/app/run_e2e.py $<TARGET_FILE:flexctl>
     hil_60s)
 set_tests_properties(daemon_run_hil_60s PROPERTIES LABELS "e2e;hil" TIMEOUT 300)
 
 # flexctl identify through the loop; the malloc interposer counts its per-sample path.
 flexctl_add_test(daemon_identify_test
-  SOURCES identify_test.cpp ${PROJECT_SOURCE_DIR}/tests/support/alloc_counter.cpp
-  LIBS flexctl::daemon
+  SOURCES app/identify_test.cpp ${PROJECT_SOURCE_DIR}/tests/support/alloc_counter.cpp
+  LIBS flexctl::app
   LABELS unit)
 
 # The model file's round trip through the flexctl binary (FLEXCTL_BINARY).
 flexctl_add_test(daemon_identify_cli_test
-  SOURCES identify_cli_test.cpp
-  LIBS flexctl::daemon
+  SOURCES app/identify_cli_test.cpp
+  LIBS flexctl::app
   LABELS integration)
 
 flexctl_add_test(daemon_metrics_test
-  SOURCES metrics_test.cpp
-  LIBS flexctl::daemon
+  SOURCES app/metrics_test.cpp
+  LIBS flexctl::app
+  LABELS unit)
+
+# The runtime links and runs without the application target (daemon/runtime/link_check).
+add_test(NAME daemon_runtime_link_check COMMAND flexctl_runtime_link_check)
+set_tests_properties(daemon_runtime_link_check PROPERTIES LABELS "unit")
+
+flexctl_add_test(daemon_run_json_test
+  SOURCES app/run_json_test.cpp
+  LIBS flexctl::app
   LABELS unit)

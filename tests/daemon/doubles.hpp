@@ -14,7 +14,7 @@
 #include "flexctl/hal/daq.hpp"
 #include "flexctl/mpc/scheme.hpp"
 
-namespace flexctl::daemon::test {
+namespace flexctl::runtime::test {
 
 /// What a ScriptedDaq injects, by 1-based call number (0 = never).
 struct DaqScript {
@@ -230,4 +230,4 @@ class ProportionalScheme final : public mpc::Scheme {
   return seen && zero_last;
 }
 
-}  // namespace flexctl::daemon::test
+}  // namespace flexctl::runtime::test

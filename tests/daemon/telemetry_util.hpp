@@ -12,7 +12,7 @@
 #include <string>
 #include <vector>
 
-namespace flexctl::daemon::test {
+namespace flexctl::runtime::test {
 
 struct Csv {
   std::vector<std::string> comments;  // before the header
@@ -65,4 +65,4 @@ inline Csv read_csv(const std::filesystem::path& file) {
   return csv;
 }
 
-}  // namespace flexctl::daemon::test
+}  // namespace flexctl::runtime::test

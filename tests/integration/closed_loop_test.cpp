@@ -8,9 +8,9 @@
 #include <cmath>
 #include <numbers>
 
+#include "flexctl/app/setup.hpp"
+#include "flexctl/app/simulate.hpp"
 #include "flexctl/config/config.hpp"
-#include "flexctl/daemon/setup.hpp"
-#include "flexctl/daemon/simulate.hpp"
 #include "flexctl/hal/beam_model.hpp"
 #include "support/alloc_counter.hpp"
 
@@ -30,11 +30,10 @@ class PaperSimulation : public ::testing::Test {
   void SetUp() override {
     cfg_ = preset("paper-simulation");
     plant_ = std::make_unique<hal::BeamModel>(cfg_.plant);
-    models_ = daemon::exact_step_models(*plant_, daemon::period_s(cfg_),
-                                        daemon::model_length_samples(cfg_));
+    models_ = app::exact_step_models(*plant_, app::period_s(cfg_), app::model_length_samples(cfg_));
   }
-  daemon::SimulationResult run(mpc::SchemeKind k, double duration_s = 20.0) {
-    return daemon::simulate(cfg_, *plant_, models_, k, duration_s);
+  app::SimulationResult run(mpc::SchemeKind k, double duration_s = 20.0) {
+    return app::simulate(cfg_, *plant_, models_, k, duration_s);
   }
   config::Config cfg_;
   std::unique_ptr<hal::BeamModel> plant_;
@@ -42,7 +41,7 @@ class PaperSimulation : public ::testing::Test {
 };
 
 TEST_F(PaperSimulation, NcReachesTheSetpointWithinOnePercentAndHolds) {
-  const daemon::SimulationResult r = run(mpc::SchemeKind::kNC);
+  const app::SimulationResult r = run(mpc::SchemeKind::kNC);
   ASSERT_FALSE(r.faulted) << r.fault;
   ASSERT_TRUE(r.metrics.rotation_time_s.has_value());
   const double tol_deg = 0.01 * cfg_.motion.setpoint_deg;
@@ -57,8 +56,8 @@ TEST_F(PaperSimulation, NcReachesTheSetpointWithinOnePercentAndHolds) {
 }
 
 TEST_F(PaperSimulation, MpLeavesLessThanTenPercentOfNcResidualVibration) {
-  const daemon::SimulationResult nc = run(mpc::SchemeKind::kNC);
-  const daemon::SimulationResult mp = run(mpc::SchemeKind::kMP);
+  const app::SimulationResult nc = run(mpc::SchemeKind::kNC);
+  const app::SimulationResult mp = run(mpc::SchemeKind::kMP);
   ASSERT_GT(nc.metrics.tip_max_14_15_mm, 1.0);  // NC really vibrates: the check can fail
   EXPECT_LT(mp.metrics.tip_max_14_15_mm, 0.1 * nc.metrics.tip_max_14_15_mm);
   EXPECT_NEAR(mp.metrics.theta_final_deg, cfg_.motion.setpoint_deg,
@@ -68,7 +67,7 @@ TEST_F(PaperSimulation, MpLeavesLessThanTenPercentOfNcResidualVibration) {
 TEST_F(PaperSimulation, EverySchemeGivesFiniteMovesAndTheUnconstrainedStatus) {
   for (const mpc::SchemeKind k : {mpc::SchemeKind::kNC, mpc::SchemeKind::kMC, mpc::SchemeKind::kPC,
                                   mpc::SchemeKind::kMP, mpc::SchemeKind::kMIMO}) {
-    const daemon::SimulationResult r = run(k, 5.0);
+    const app::SimulationResult r = run(k, 5.0);
     ASSERT_FALSE(r.faulted) << mpc::to_string(k) << ": " << r.fault;
     for (const auto& s : r.samples) {
       ASSERT_TRUE(std::isfinite(s.u_applied[0]) && std::isfinite(s.u_applied[1]))
@@ -83,7 +82,7 @@ TEST_F(PaperSimulation, EverySchemeGivesFiniteMovesAndTheUnconstrainedStatus) {
 // The runner's timing contract: u(t_k) acts from t_k on (no extra sample of delay), so the hub
 // already turns during the first sub-step after the first nonzero move.
 TEST_F(PaperSimulation, MovesActWithoutDelayAndAreHeldForOnePeriod) {
-  const daemon::SimulationResult r = run(mpc::SchemeKind::kNC, 0.05);
+  const app::SimulationResult r = run(mpc::SchemeKind::kNC, 0.05);
   ASSERT_GE(r.samples.size(), 3u);
   ASSERT_GT(std::abs(r.samples[0].u_applied[0]), 0.0);  // the PDT asks for motion at once
   const auto substeps = static_cast<std::size_t>(cfg_.loop.period_ms / cfg_.sim.substep_ms);
@@ -103,15 +102,15 @@ TEST(LabRigConstraints, CommandedOutputsStayWithinTheAmplifierLimitsInEverySchem
   ASSERT_TRUE(cfg.controller.constraints.enabled);
   const hal::BeamModel plant(cfg.plant);
   const mpc::PlantStepModels models =
-      daemon::exact_step_models(plant, daemon::period_s(cfg), daemon::model_length_samples(cfg));
+      app::exact_step_models(plant, app::period_s(cfg), app::model_length_samples(cfg));
   const double vm_max = cfg.amplifiers.motor.limit_v;
   const double vp_max = cfg.amplifiers.pzt.limit_v;
   std::uint64_t constrained_total = 0;
   for (const mpc::SchemeKind k : {mpc::SchemeKind::kNC, mpc::SchemeKind::kMC, mpc::SchemeKind::kPC,
                                   mpc::SchemeKind::kMP, mpc::SchemeKind::kMIMO}) {
-    const daemon::SimulationResult r = daemon::simulate(cfg, plant, models, k, 15.0);
+    const app::SimulationResult r = app::simulate(cfg, plant, models, k, 15.0);
     ASSERT_FALSE(r.faulted) << mpc::to_string(k) << ": " << r.fault;
-    for (const daemon::CycleRecord& s : r.samples) {
+    for (const runtime::CycleRecord& s : r.samples) {
       ASSERT_LE(std::abs(s.u_cmd[0]), vm_max) << mpc::to_string(k) << " t " << s.t_s;
       ASSERT_LE(std::abs(s.u_cmd[1]), vp_max) << mpc::to_string(k) << " t " << s.t_s;
     }
@@ -128,10 +127,9 @@ TEST(LabRigConstraints, CommandedOutputsStayWithinTheAmplifierLimitsInEverySchem
 
   config::Config off = cfg;
   off.controller.constraints.enabled = false;
-  const daemon::SimulationResult r =
-      daemon::simulate(off, plant, models, mpc::SchemeKind::kMP, 15.0);
+  const app::SimulationResult r = app::simulate(off, plant, models, mpc::SchemeKind::kMP, 15.0);
   double vp_cmd = 0.0;
-  for (const daemon::CycleRecord& s : r.samples) vp_cmd = std::max(vp_cmd, std::abs(s.u_cmd[1]));
+  for (const runtime::CycleRecord& s : r.samples) vp_cmd = std::max(vp_cmd, std::abs(s.u_cmd[1]));
   EXPECT_GT(vp_cmd, vp_max);
 }
 
@@ -146,11 +144,11 @@ TEST(SchemeAllocations, TenThousandUpdatesOfEverySchemeAllocateNothing) {
     const config::Config cfg = preset(name);
     const hal::BeamModel plant(cfg.plant);
     const mpc::PlantStepModels models =
-        daemon::exact_step_models(plant, daemon::period_s(cfg), daemon::model_length_samples(cfg));
+        app::exact_step_models(plant, app::period_s(cfg), app::model_length_samples(cfg));
     for (const mpc::SchemeKind k :
          {mpc::SchemeKind::kNC, mpc::SchemeKind::kMC, mpc::SchemeKind::kPC, mpc::SchemeKind::kMP,
           mpc::SchemeKind::kMIMO}) {
-      auto scheme = daemon::build_scheme(cfg, k, models);
+      auto scheme = app::build_scheme(cfg, k, models);
       scheme->reset({0.0, 0.0}, {0.0, 0.0});
       mpc::Vec2 u{};
       std::uint64_t allocations = 0;

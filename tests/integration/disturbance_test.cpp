@@ -7,9 +7,9 @@
 #include <memory>
 #include <string>
 
+#include "flexctl/app/setup.hpp"
+#include "flexctl/app/simulate.hpp"
 #include "flexctl/config/config.hpp"
-#include "flexctl/daemon/setup.hpp"
-#include "flexctl/daemon/simulate.hpp"
 #include "flexctl/hal/beam_model.hpp"
 
 namespace flexctl {
@@ -27,16 +27,15 @@ class Disturbance : public ::testing::Test {
     req.preset = preset;
     cfg_ = config::load(req);
     plant_ = std::make_unique<hal::BeamModel>(cfg_.plant);
-    models_ = daemon::exact_step_models(*plant_, daemon::period_s(cfg_),
-                                        daemon::model_length_samples(cfg_));
+    models_ = app::exact_step_models(*plant_, app::period_s(cfg_), app::model_length_samples(cfg_));
   }
   /// A 30 s run of scheme k with correction c and `disturbance_v` at the motor from t = 10 s.
-  daemon::SimulationResult run(mpc::SchemeKind k, mpc::Correction c, double disturbance_v) {
+  app::SimulationResult run(mpc::SchemeKind k, mpc::Correction c, double disturbance_v) {
     config::Config cfg = cfg_;
     cfg.controller.correction = c;
     cfg.sim.motor_disturbance_v = disturbance_v;
     cfg.sim.motor_disturbance_start_s = 10.0;
-    return daemon::simulate(cfg, *plant_, models_, k, 30.0);
+    return app::simulate(cfg, *plant_, models_, k, 30.0);
   }
   config::Config cfg_;
   std::unique_ptr<hal::BeamModel> plant_;
@@ -54,8 +53,8 @@ TEST_F(Disturbance, LabRigDefaultIsTheObserver) {
 TEST_F(Disturbance, ObserverHoldsTheAngleWithinATenthOfADegreeWhereBiasDoesNot) {
   const double sp = cfg_.motion.setpoint_deg;
   for (const mpc::SchemeKind k : kAllSchemes) {
-    const daemon::SimulationResult obs = run(k, mpc::Correction::kObserver, 0.5);
-    const daemon::SimulationResult bias = run(k, mpc::Correction::kBias, 0.5);
+    const app::SimulationResult obs = run(k, mpc::Correction::kObserver, 0.5);
+    const app::SimulationResult bias = run(k, mpc::Correction::kBias, 0.5);
     ASSERT_FALSE(obs.faulted) << obs.fault;
     ASSERT_FALSE(bias.faulted) << bias.fault;
     // The hub angle at t = 30 s exactly (the last sub-step of the truth trace).
@@ -70,7 +69,7 @@ TEST_F(Disturbance, ObserverHoldsTheAngleWithinATenthOfADegreeWhereBiasDoesNot) 
 // The slope correction is offset-free too (it extrapolates the measured ramp of d), the
 // third option of controller.correction.
 TEST_F(Disturbance, SlopeCorrectionAlsoRemovesTheOffset) {
-  const daemon::SimulationResult r = run(mpc::SchemeKind::kMP, mpc::Correction::kSlope, 0.5);
+  const app::SimulationResult r = run(mpc::SchemeKind::kMP, mpc::Correction::kSlope, 0.5);
   ASSERT_FALSE(r.faulted) << r.fault;
   EXPECT_NEAR(r.trace.theta_deg.back(), cfg_.motion.setpoint_deg, 0.1);
 }
@@ -79,7 +78,7 @@ TEST_F(Disturbance, SlopeCorrectionAlsoRemovesTheOffset) {
 // issue 5 for MP on lab-rig is at most 0.046 mm of tip over 14-15 s (a tenth of the paper's
 // MP), and the filter must not turn sensor noise and ADC steps into motor jitter that spends it.
 TEST_F(Disturbance, ObserverWithoutDisturbanceMeetsTheMpVibrationGoal) {
-  const daemon::SimulationResult r = run(mpc::SchemeKind::kMP, mpc::Correction::kObserver, 0.0);
+  const app::SimulationResult r = run(mpc::SchemeKind::kMP, mpc::Correction::kObserver, 0.0);
   ASSERT_FALSE(r.faulted) << r.fault;
   EXPECT_LT(r.metrics.tip_max_14_15_mm, 0.046);
   EXPECT_NEAR(r.metrics.theta_final_deg, cfg_.motion.setpoint_deg, 0.05);
@@ -97,8 +96,8 @@ TEST_F(Disturbance, ObserverEqualsBiasWhenTheModelIsExactAndTheSensorsIdeal) {
   load("paper-simulation");
   for (const mpc::SchemeKind k :
        {mpc::SchemeKind::kNC, mpc::SchemeKind::kMC, mpc::SchemeKind::kMIMO}) {
-    const daemon::SimulationResult obs = run(k, mpc::Correction::kObserver, 0.0);
-    const daemon::SimulationResult bias = run(k, mpc::Correction::kBias, 0.0);
+    const app::SimulationResult obs = run(k, mpc::Correction::kObserver, 0.0);
+    const app::SimulationResult bias = run(k, mpc::Correction::kBias, 0.0);
     ASSERT_EQ(obs.samples.size(), bias.samples.size());
     double worst = 0.0;
     for (std::size_t i = 0; i < obs.samples.size(); ++i) {

@@ -9,11 +9,11 @@
 #include <filesystem>
 #include <optional>
 
+#include "flexctl/app/identify.hpp"
+#include "flexctl/app/setup.hpp"
+#include "flexctl/app/simulate.hpp"
 #include "flexctl/config/config.hpp"
 #include "flexctl/config/model_file.hpp"
-#include "flexctl/daemon/identify.hpp"
-#include "flexctl/daemon/setup.hpp"
-#include "flexctl/daemon/simulate.hpp"
 #include "flexctl/hal/beam_model.hpp"
 #include "flexctl/hal/sim_daq.hpp"
 
@@ -32,25 +32,25 @@ TEST(IdentifiedControl, MpOnTheIdentifiedModelKeepsMostOfTheVibrationReduction) 
   const hal::BeamModel plant(cfg.plant);
 
   // Identify on the simulated rig, through the loop, in stepped time.
-  hal::SimDaq sim(plant, cfg.amplifiers, cfg.daq, cfg.sim, daemon::period_s(cfg));
-  daemon::RunOptions ro;
-  ro.mode = daemon::LoopMode::kStepped;
-  ro.sensors = daemon::sensor_context(cfg);
+  hal::SimDaq sim(plant, cfg.amplifiers, cfg.daq, cfg.sim, app::period_s(cfg));
+  runtime::RunOptions ro;
+  ro.mode = runtime::LoopMode::kStepped;
+  ro.sensors = runtime::sensor_context(cfg);
   ro.sim = &sim;
   ro.handle_signals = false;
-  daemon::IdentificationRun run(cfg, sim, ro);
+  app::IdentificationRun run(cfg, sim, ro);
   run.start();
-  ASSERT_EQ(run.wait(), daemon::LoopExit::kDurationElapsed);
-  const identification::Identification id = daemon::estimate_run(run);
+  ASSERT_EQ(run.wait(), runtime::LoopExit::kDurationElapsed);
+  const identification::Identification id = app::estimate_run(run);
   const std::filesystem::path file =
       std::filesystem::path(::testing::TempDir()) / "identified_control_test_model.yaml";
-  config::write_model_file(file.string(), id.models, daemon::model_metadata(cfg, "sim", id.report));
+  config::write_model_file(file.string(), id.models, app::model_metadata(cfg, "sim", id.report));
 
-  const mpc::PlantStepModels exact = daemon::step_models_for(cfg, plant, "");
-  const mpc::PlantStepModels identified = daemon::step_models_for(cfg, plant, file.string());
+  const mpc::PlantStepModels exact = app::step_models_for(cfg, plant, "");
+  const mpc::PlantStepModels identified = app::step_models_for(cfg, plant, file.string());
 
   const auto tip = [&](const mpc::PlantStepModels& m, mpc::SchemeKind k) {
-    const daemon::SimulationResult r = daemon::simulate(cfg, plant, m, k, kDurationS);
+    const app::SimulationResult r = app::simulate(cfg, plant, m, k, kDurationS);
     EXPECT_FALSE(r.faulted) << mpc::to_string(k) << ": " << r.fault;
     return r.metrics.tip_max_14_15_mm;
   };

@@ -1,0 +1,49 @@
+add_library(flexctl_app
+  src/json.cpp
+  src/run_json.cpp
+  src/metrics.cpp
+  src/setup.cpp
+  src/simulate.cpp
+  src/plots.cpp
+  src/analyze.cpp
+  src/identify.cpp
+  src/systemd.cpp
+  src/service.cpp
+  src/cmd_analyze.cpp
+  src/cmd_simulate.cpp
+  src/cmd_model.cpp
+  src/cmd_run.cpp
+  src/cmd_identify.cpp
+  src/cmd_daq_info.cpp
+  src/cmd_serve.cpp
+)
+add_library(flexctl::app ALIAS flexctl_app)
+target_include_directories(flexctl_app PUBLIC
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>)
+target_link_libraries(flexctl_app
+  PUBLIC flexctl::runtime flexctl::identification
+  PRIVATE flexctl_warnings)
+# sd_notify, sd_watchdog_enabled and sd_journal_send, through dlopen (src/systemd.cpp).
+target_include_directories(flexctl_app PRIVATE ${SYSTEMD_INCLUDE_DIRS})
+target_link_libraries(flexctl_app PRIVATE ${CMAKE_DL_LIBS})
+if(FLEXCTL_WITH_COMEDI)
+  target_link_libraries(flexctl_app PUBLIC flexctl::hal_comedi)
+  target_compile_definitions(flexctl_app PRIVATE FLEXCTL_HAVE_COMEDI=1)
+else()
+  target_compile_definitions(flexctl_app PRIVATE FLEXCTL_HAVE_COMEDI=0)
+endif()
+target_compile_definitions(flexctl_app PRIVATE
+  FLEXCTL_SOURCE_TOOLS_DIR="${PROJECT_SOURCE_DIR}/tools"
+  FLEXCTL_INSTALLED_TOOLS_DIR="${CMAKE_INSTALL_FULL_DATADIR}/flexctl/tools")
+
+add_executable(flexctl src/main.cpp)
+# build/daemon/flexctl, where the scripts and the README have always found it.
+set_target_properties(flexctl PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/daemon)
+target_link_libraries(flexctl PRIVATE flexctl::app CLI11::CLI11 flexctl_warnings)
+if(FLEXCTL_STATIC_DEPS AND NOT FLEXCTL_SANITIZE)
+  target_link_options(flexctl PRIVATE -static-libstdc++ -static-libgcc)
+endif()
+install(TARGETS flexctl RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(FILES ${PROJECT_SOURCE_DIR}/tools/plot_simulation.py
+  ${PROJECT_SOURCE_DIR}/tools/plot_step_responses.py
+  DESTINATION ${CMAKE_INSTALL_DATADIR}/flexctl/tools)

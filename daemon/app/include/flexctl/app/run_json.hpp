@@ -1,0 +1,17 @@
+#pragma once
+
+/// @file
+/// The JSON form of run results, one definition each, shared by every command and the service
+/// that prints them (`run --json`, `simulate --json`, `status`). Not real-time safe.
+
+#include "flexctl/app/json.hpp"
+#include "flexctl/runtime/loop.hpp"
+
+namespace flexctl::app {
+
+/// Writes `"loop": {period_us, cycles, overruns, wake_latency_us{p50,p99,max},
+/// compute_us{p50,p99,max}, telemetry_dropped, exit, fault, sched_fifo, memory_locked}` into
+/// the open object of `w`.
+void write_loop_json(JsonWriter& w, const runtime::LoopStats& stats);
+
+}  // namespace flexctl::app

@@ -1,0 +1,231 @@
+#include <spdlog/spdlog.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <exception>
+#include <filesystem>
+#include <iostream>
+#include <stdexcept>
+#include <thread>
+#include <vector>
+
+#include "flexctl/app/commands.hpp"
+#include "flexctl/app/json.hpp"
+#include "flexctl/app/plots.hpp"
+#include "flexctl/app/setup.hpp"
+#include "flexctl/app/simulate.hpp"
+#include "flexctl/hal/beam_model.hpp"
+#include "flexctl/runtime/rt.hpp"
+
+namespace flexctl::app {
+
+namespace {
+
+/// Hassan et al. 2007, Table 4 (simulation): max tip after 15 s [mm], damping within 15 s [%].
+struct PaperRow {
+  mpc::SchemeKind scheme;
+  double tip_mm;
+  double damping_pct;
+};
+constexpr PaperRow kPaperTable4[] = {{mpc::SchemeKind::kNC, 7.85, 1.48},
+                                     {mpc::SchemeKind::kMC, 2.04, 2.59},
+                                     {mpc::SchemeKind::kPC, 1.71, 2.58},
+                                     {mpc::SchemeKind::kMP, 0.46, 3.66}};
+
+const PaperRow* paper_row(mpc::SchemeKind k) {
+  for (const PaperRow& r : kPaperTable4) {
+    if (r.scheme == k) return &r;
+  }
+  return nullptr;
+}
+
+std::vector<mpc::SchemeKind> schemes_of(const std::string& name) {
+  if (name == "all") {
+    return {mpc::SchemeKind::kNC, mpc::SchemeKind::kMC, mpc::SchemeKind::kPC, mpc::SchemeKind::kMP,
+            mpc::SchemeKind::kMIMO};
+  }
+  return {mpc::parse_scheme(name)};
+}
+
+std::string fmt_opt(const std::optional<double>& v, const char* f) {
+  if (!v) return "-";
+  char buf[32];
+  std::snprintf(buf, sizeof buf, f, *v);
+  return buf;
+}
+
+void write_json(const std::vector<SimulationResult>& results) {
+  JsonWriter j;
+  j.begin_object().key("runs").begin_array();
+  for (const SimulationResult& r : results) {
+    const RunMetrics& m = r.metrics;
+    auto opt = [&](const char* key, const std::optional<double>& v) {
+      j.key(key);
+      if (v) {
+        j.value(*v);
+      } else {
+        j.null();
+      }
+    };
+    j.begin_object()
+        .key("scheme")
+        .value(mpc::to_string(r.scheme))
+        .key("tip_max_14_15_mm")
+        .value(m.tip_max_14_15_mm);
+    opt("tip_max_after_rotation_mm", m.tip_max_after_rotation_mm);
+    opt("damping_ratio_pct", m.damping_ratio_pct);
+    j.key("theta_final_deg").value(m.theta_final_deg);
+    opt("rotation_time_s", m.rotation_time_s);
+    j.key("motor_v_peak").value(m.motor_v_peak).key("pzt_v_peak").value(m.pzt_v_peak);
+    j.key("qp_status_counts").begin_object();
+    for (int s = 0; s < mpc::kDmcStatusCount; ++s) {
+      j.key(mpc::to_string(static_cast<mpc::DmcStatus>(s)))
+          .value(static_cast<unsigned long long>(r.dmc_status_counts[static_cast<std::size_t>(s)]));
+    }
+    j.end_object();
+    j.key("qp_max_iterations").value(static_cast<long long>(r.max_qp_iterations));
+    j.key("faulted").value(r.faulted);
+    if (const PaperRow* p = paper_row(r.scheme)) {
+      j.key("paper").begin_object().key("tip_max_mm").value(p->tip_mm);
+      j.key("damping_ratio_pct").value(p->damping_pct).end_object();
+    }
+    j.end_object();
+  }
+  j.end_array().end_object();
+  std::cout << j.str() << "\n";
+}
+
+void write_table(const config::Config& cfg, const std::vector<SimulationResult>& results,
+                 double duration_s) {
+  std::printf("flexctl simulate: preset %s, Ts %.3g ms, setpoint %.3g deg, %.3g s per scheme\n\n",
+              cfg.preset.c_str(), cfg.loop.period_ms, cfg.motion.setpoint_deg, duration_s);
+  std::printf("%-6s %12s %12s %10s %10s %10s %10s %10s %16s | %11s %10s\n", "scheme", "tip14-15 mm",
+              "tip>t98 mm", "damping %", "theta deg", "t98 s", "|v_m| V", "|v_p| V",
+              "QP c/lim/max it", "paper tip mm", "paper %");
+  for (const SimulationResult& r : results) {
+    const RunMetrics& m = r.metrics;
+    const PaperRow* p = paper_row(r.scheme);
+    char qp[48];
+    std::snprintf(
+        qp, sizeof qp, "%llu/%llu/%d",
+        static_cast<unsigned long long>(
+            r.dmc_status_counts[static_cast<std::size_t>(mpc::DmcStatus::kConstrained)]),
+        static_cast<unsigned long long>(
+            r.dmc_status_counts[static_cast<std::size_t>(mpc::DmcStatus::kIterationLimit)]),
+        r.max_qp_iterations);
+    std::printf("%-6s %12.4f %12s %10s %10.3f %10s %10.3g %10.3g %16s | %11s %10s%s\n",
+                std::string(mpc::to_string(r.scheme)).c_str(), m.tip_max_14_15_mm,
+                fmt_opt(m.tip_max_after_rotation_mm, "%.4f").c_str(),
+                fmt_opt(m.damping_ratio_pct, "%.3f").c_str(), m.theta_final_deg,
+                fmt_opt(m.rotation_time_s, "%.3f").c_str(), m.motor_v_peak, m.pzt_v_peak, qp,
+                p ? fmt_opt(p->tip_mm, "%.2f").c_str() : "-",
+                p ? fmt_opt(p->damping_pct, "%.2f").c_str() : "-",
+                r.faulted ? ("  FAULT: " + r.fault).c_str() : "");
+  }
+}
+
+}  // namespace
+
+int cmd_simulate(const config::Config& cfg, const SimulateOptions& opt) {
+  const std::vector<mpc::SchemeKind> kinds = schemes_of(opt.scheme);
+  if (!(opt.duration_s > 0.0) || opt.duration_s > 3600.0) {
+    throw std::invalid_argument("--duration " + std::to_string(opt.duration_s) +
+                                " must be in (0, 3600] s");
+  }
+  if (!opt.out_dir.empty()) std::filesystem::create_directories(opt.out_dir);
+  // Every scheme allocates and frees the same large blocks (step models, ERA work space, the
+  // metrics' tip store); keeping them mapped saves about a third of the run's CPU in page faults.
+  runtime::rt::retain_freed_heap();
+  const hal::BeamModel plant(cfg.plant);
+  const mpc::PlantStepModels models = step_models_for(cfg, plant, opt.model_path);
+  spdlog::info("step models: {}", opt.model_path.empty()
+                                      ? std::string("exact ZOH models of the plant")
+                                      : "identified, " + opt.model_path);
+
+  // NC, MC, PC and MP realise the same theta <- v_m models for their observers: one ERA.
+  mpc::RealizationCache realizations;
+  const bool tty = isatty(STDERR_FILENO) == 1;
+  std::vector<SimulationResult> results(kinds.size());
+  std::vector<std::exception_ptr> errors(kinds.size());
+  const auto wall0 = std::chrono::steady_clock::now();
+  auto run_one = [&](std::size_t i, bool with_progress) {
+    const std::string name(mpc::to_string(kinds[i]));
+    ProgressFn progress;
+    if (with_progress) {
+      progress = [&name](double done, double total) {
+        std::fprintf(stderr, "\rsimulate %-4s %6.1f / %.1f s", name.c_str(), done, total);
+        if (done >= total) std::fprintf(stderr, "\r\033[K");
+      };
+    }
+    try {
+      const std::filesystem::path dir(opt.out_dir);
+      const std::string csv =
+          opt.out_dir.empty() ? std::string() : (dir / ("telemetry_" + name + ".csv")).string();
+      // The table needs neither the samples nor the trace; the figures need the trace.
+      SimulationResult r =
+          simulate(cfg, plant, models, kinds[i], opt.duration_s, progress, csv, &realizations,
+                   {.samples = false, .trace = !opt.out_dir.empty()});
+      if (!opt.out_dir.empty()) write_trace_csv((dir / ("trace_" + name + ".csv")).string(), r);
+      r.trace = TruthTrace{};  // written; free it before the next scheme runs
+      results[i] = std::move(r);
+    } catch (...) {
+      errors[i] = std::current_exception();
+    }
+  };
+  // Each scheme's run is independent and single-threaded (its own scheme, SimDaq and seeded
+  // noise), so running them on two workers changes nothing in the results, which are reported in
+  // the order asked. Interactively (stderr a terminal) they run one by one to show progress.
+  const std::size_t workers =
+      tty ? 1
+          : std::min<std::size_t>(
+                {2, kinds.size(), std::max(1U, std::thread::hardware_concurrency())});
+  if (workers <= 1) {
+    for (std::size_t i = 0; i < kinds.size(); ++i) run_one(i, tty);
+  } else {
+    // Last scheme first: for `all` that is MIMO, whose observer has the largest Hankel SVD, so
+    // the other worker runs the four schemes that share one realisation meanwhile.
+    std::atomic<std::size_t> taken{0};
+    auto worker = [&] {
+      for (std::size_t n = taken++; n < kinds.size(); n = taken++)
+        run_one(kinds.size() - 1 - n, false);
+    };
+    std::thread helper(worker);
+    worker();
+    helper.join();
+  }
+  bool any_fault = false;
+  for (std::size_t i = 0; i < kinds.size(); ++i) {
+    if (errors[i]) std::rethrow_exception(errors[i]);
+    const SimulationResult& r = results[i];
+    any_fault = any_fault || r.faulted;
+    if (r.faulted) {
+      spdlog::error("{}: fault {}; outputs were set to 0 V", mpc::to_string(r.scheme), r.fault);
+    }
+  }
+  const double wall_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
+  spdlog::info("simulated {} scheme(s) x {} s in {:.3f} s wall ({:.0f}x real time)", results.size(),
+               opt.duration_s, wall_s,
+               static_cast<double>(results.size()) * opt.duration_s / wall_s);
+
+  if (opt.json) {
+    write_json(results);
+  } else {
+    write_table(cfg, results, opt.duration_s);
+  }
+  if (!opt.out_dir.empty() && opt.plots) {
+    std::vector<std::string> names;
+    for (const SimulationResult& r : results) names.emplace_back(mpc::to_string(r.scheme));
+    if (!plot_simulation(opt.out_dir, names)) {
+      spdlog::error("plotting failed (python3-matplotlib missing?); the CSV files are in {}",
+                    opt.out_dir);
+      return kExitInternal;
+    }
+  }
+  return any_fault ? kExitFault : kExitOk;
+}
+
+}  // namespace flexctl::app

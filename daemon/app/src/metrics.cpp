@@ -1,0 +1,220 @@
+#include "flexctl/app/metrics.hpp"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <numbers>
+#include <stdexcept>
+#include <string>
+
+namespace flexctl::app {
+
+void TruthTrace::reserve(std::size_t n) {
+  t_s.reserve(n);
+  theta_deg.reserve(n);
+  tip_mm.reserve(n);
+  v_m_v.reserve(n);
+  v_p_v.reserve(n);
+}
+
+void TruthTrace::push(double t, double theta, double tip, double vm, double vp) {
+  t_s.push_back(t);
+  theta_deg.push_back(theta);
+  tip_mm.push_back(tip);
+  v_m_v.push_back(vm);
+  v_p_v.push_back(vp);
+}
+
+namespace {
+
+struct Biquad {
+  double b0, b1, b2, a1, a2;
+};
+
+Biquad butterworth_lowpass(double fs_hz, double fc_hz) {
+  const double k = std::tan(std::numbers::pi * fc_hz / fs_hz);  // prewarped
+  const double norm = 1.0 / (1.0 + std::numbers::sqrt2 * k + k * k);
+  const double b0 = k * k * norm;
+  return {b0, 2.0 * b0, b0, 2.0 * (k * k - 1.0) * norm,
+          (1.0 - std::numbers::sqrt2 * k + k * k) * norm};
+}
+
+/// Direct form II transposed, starting in the steady state of a constant input x[0] (unity DC
+/// gain: z1 = (1 - b0) x0, z2 = (b2 - a2) x0), so the start carries no transient.
+void filter_in_place(const Biquad& f, std::vector<double>& x) {
+  if (x.empty()) return;
+  double z1 = (1.0 - f.b0) * x.front();
+  double z2 = (f.b2 - f.a2) * x.front();
+  for (double& v : x) {
+    const double in = v;
+    const double out = f.b0 * in + z1;
+    z1 = f.b1 * in - f.a1 * out + z2;
+    z2 = f.b2 * in - f.a2 * out;
+    v = out;
+  }
+}
+
+double max_abs(const std::vector<double>& v, std::size_t begin, std::size_t end) {
+  double m = 0.0;
+  for (std::size_t i = begin; i < end && i < v.size(); ++i) m = std::max(m, std::abs(v[i]));
+  return m;
+}
+
+/// Whether a sample at t_s counts as at or after the instant `mark` [s]: the 1 ns slack keeps
+/// a grid time a rounding below the mark (14 s as 1.4e4 sub-steps of 1 ms) on the mark's side.
+bool at_or_after(double t_s, double mark) { return !(t_s < mark - 1e-9); }
+
+constexpr std::size_t kMaxPad = 9;  // scipy's filtfilt: 3 * max(len(a), len(b))
+
+}  // namespace
+
+void lowpass_zero_phase_in_place(std::vector<double>& x, double fs_hz, double fc_hz) {
+  const Biquad f = butterworth_lowpass(fs_hz, fc_hz);
+  const std::size_t n = x.size();
+  if (n < 2) return;
+  const std::size_t pad = std::min(n - 1, kMaxPad);
+  // Odd reflections about both ends, taken before either end moves.
+  std::array<double, kMaxPad> front{};
+  for (std::size_t k = 0; k < pad; ++k) front[k] = 2.0 * x.front() - x[pad - k];
+  const double last = x.back();
+  for (std::size_t i = 1; i <= pad; ++i) x.push_back(2.0 * last - x[n - 1 - i]);
+  x.insert(x.begin(), front.begin(), front.begin() + static_cast<std::ptrdiff_t>(pad));
+  filter_in_place(f, x);
+  std::reverse(x.begin(), x.end());
+  filter_in_place(f, x);
+  std::reverse(x.begin(), x.end());
+  x.erase(x.begin(), x.begin() + static_cast<std::ptrdiff_t>(pad));
+  x.resize(n);
+}
+
+std::vector<double> lowpass_zero_phase(const std::vector<double>& x, double fs_hz, double fc_hz) {
+  std::vector<double> y;
+  y.reserve(x.size() + 2 * kMaxPad);
+  y.assign(x.begin(), x.end());
+  lowpass_zero_phase_in_place(y, fs_hz, fc_hz);
+  return y;
+}
+
+std::optional<double> log_decrement_damping_pct(const std::vector<double>& x, std::size_t begin,
+                                                std::size_t end) {
+  end = std::min(end, x.size());
+  if (end < begin + 3) return std::nullopt;
+  // Extrema (strict sign change of the slope) of the filtered signal.
+  std::vector<double> extrema;
+  std::vector<std::size_t> where;
+  for (std::size_t i = begin + 1; i + 1 < end; ++i) {
+    const double l = x[i] - x[i - 1];
+    const double r = x[i + 1] - x[i];
+    if ((l > 0.0 && r <= 0.0) || (l < 0.0 && r >= 0.0)) {
+      extrema.push_back(x[i]);
+      where.push_back(i);
+    }
+  }
+  if (extrema.empty()) return std::nullopt;
+  std::size_t start = 0;
+  for (std::size_t k = 1; k < extrema.size(); ++k) {
+    if (std::abs(extrema[k]) > std::abs(extrema[start])) start = k;
+  }
+  // Peak-to-trough amplitude of each half cycle, against the cycle count (half a cycle each).
+  std::vector<double> n, lnA;
+  for (std::size_t k = start; k + 1 < extrema.size(); ++k) {
+    const double a = std::abs(extrema[k] - extrema[k + 1]);
+    if (!(a > 0.0)) continue;
+    n.push_back(0.5 * static_cast<double>(k - start));
+    lnA.push_back(std::log(a));
+  }
+  if (n.size() < 6) return std::nullopt;  // fewer than three cycles
+  const double m = static_cast<double>(n.size());
+  double sn = 0, sa = 0, snn = 0, sna = 0;
+  for (std::size_t k = 0; k < n.size(); ++k) {
+    sn += n[k];
+    sa += lnA[k];
+    snn += n[k] * n[k];
+    sna += n[k] * lnA[k];
+  }
+  const double slope = (m * sna - sn * sa) / (m * snn - sn * sn);
+  const double delta = -slope;  // logarithmic decrement per cycle
+  return 100.0 * delta / std::sqrt(4.0 * std::numbers::pi * std::numbers::pi + delta * delta);
+}
+
+MetricsAccumulator::MetricsAccumulator(double dt_s, double setpoint_deg,
+                                       std::size_t expected_samples)
+    : dt_s_(dt_s), setpoint_deg_(setpoint_deg), target_deg_(0.98 * setpoint_deg) {
+  if (!(dt_s > 0.0) || !std::isfinite(dt_s)) {
+    throw std::invalid_argument(
+        "metrics: sample spacing must be a positive number of seconds, got " +
+        std::to_string(dt_s));
+  }
+  tip_mm_.reserve(expected_samples + 2 * kMaxPad);
+  // The last second holds 1 / dt + 1 grid samples; one more covers the slack of at_or_after,
+  // and one more makes the oldest kept sample provably outside it (checked in finish). A run
+  // expected to be shorter needs no more than its own samples.
+  const auto ring = static_cast<std::size_t>(
+      std::min(std::ceil(1.0 / dt_s) + 3.0, static_cast<double>(expected_samples) + 3.0));
+  ring_t_.assign(ring, 0.0);
+  ring_theta_.assign(ring, 0.0);
+}
+
+void MetricsAccumulator::push(double t_s, double theta_deg, double tip_mm, double v_m_v,
+                              double v_p_v) {
+  const std::size_t i = n_++;
+  tip_mm_.push_back(tip_mm);
+  if (!i14_ && at_or_after(t_s, 14.0)) i14_ = i;
+  if (!i15_ && at_or_after(t_s, 15.0)) i15_ = i;
+  if (!rotation_ && ((setpoint_deg_ >= 0.0 && theta_deg >= target_deg_) ||
+                     (setpoint_deg_ < 0.0 && theta_deg <= target_deg_))) {
+    rotation_ = i;
+    rotation_t_s_ = t_s;
+  }
+  last_t_s_ = t_s;
+  ring_t_[ring_head_] = t_s;
+  ring_theta_[ring_head_] = theta_deg;
+  if (++ring_head_ == ring_t_.size()) ring_head_ = 0;
+  motor_peak_ = std::max(motor_peak_, std::abs(v_m_v));
+  pzt_peak_ = std::max(pzt_peak_, std::abs(v_p_v));
+}
+
+RunMetrics MetricsAccumulator::finish() {
+  if (finished_) throw std::logic_error("metrics: finish() called twice");
+  finished_ = true;
+  RunMetrics m;
+  const std::size_t n = n_;
+  if (n == 0) return m;
+  const std::size_t i14 = i14_.value_or(n);
+  const std::size_t i15 = std::min(i15_.value_or(n) + 1, n);
+  m.tip_max_14_15_mm = max_abs(tip_mm_, i14, i15);
+  if (rotation_) {
+    m.rotation_time_s = rotation_t_s_;
+    if (*rotation_ < i15) m.tip_max_after_rotation_mm = max_abs(tip_mm_, *rotation_, i15);
+  }
+  lowpass_zero_phase_in_place(tip_mm_, 1.0 / dt_s_, 5.0);
+  m.damping_ratio_pct = log_decrement_damping_pct(tip_mm_, 0, i15);
+
+  // Mean theta over the last second, summed oldest first like a pass over the whole trace.
+  const std::size_t cap = ring_t_.size();
+  const std::size_t kept = std::min(n, cap);
+  const std::size_t oldest = n > cap ? ring_head_ : 0;
+  const double mark = last_t_s_ - 1.0;
+  std::size_t first = 0;
+  while (first < kept && !at_or_after(ring_t_[(oldest + first) % cap], mark)) ++first;
+  if (first == 0 && n > cap) {
+    throw std::logic_error("metrics: samples closer than the spacing of " + std::to_string(dt_s_) +
+                           " s; the last second does not fit the ring");
+  }
+  double sum = 0.0;
+  for (std::size_t k = first; k < kept; ++k) sum += ring_theta_[(oldest + k) % cap];
+  m.theta_final_deg = sum / static_cast<double>(kept - first);
+  m.motor_v_peak = motor_peak_;
+  m.pzt_v_peak = pzt_peak_;
+  return m;
+}
+
+RunMetrics compute_metrics(const TruthTrace& tr, double setpoint_deg) {
+  MetricsAccumulator acc(tr.dt_s, setpoint_deg, tr.t_s.size());
+  for (std::size_t i = 0; i < tr.t_s.size(); ++i) {
+    acc.push(tr.t_s[i], tr.theta_deg[i], tr.tip_mm[i], tr.v_m_v[i], tr.v_p_v[i]);
+  }
+  return acc.finish();
+}
+
+}  // namespace flexctl::app

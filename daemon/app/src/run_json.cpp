@@ -1,0 +1,29 @@
+#include "flexctl/app/run_json.hpp"
+
+#include <string_view>
+
+namespace flexctl::app {
+
+void write_loop_json(JsonWriter& w, const runtime::LoopStats& s) {
+  const auto pct = [&w](std::string_view name, const runtime::Percentiles& p) {
+    w.key(name).begin_object();
+    w.key("p50").value(p.p50);
+    w.key("p99").value(p.p99);
+    w.key("max").value(p.max);
+    w.end_object();
+  };
+  w.key("loop").begin_object();
+  w.key("period_us").value(s.period_us);
+  w.key("cycles").value(static_cast<unsigned long long>(s.cycles));
+  w.key("overruns").value(static_cast<unsigned long long>(s.overruns));
+  pct("wake_latency_us", s.wake_latency_us);
+  pct("compute_us", s.compute_us);
+  w.key("telemetry_dropped").value(static_cast<unsigned long long>(s.telemetry_dropped));
+  w.key("exit").value(to_string(s.exit));
+  w.key("fault").value(to_string(s.fault));
+  w.key("sched_fifo").value(s.rt.sched_fifo);
+  w.key("memory_locked").value(s.rt.memory_locked);
+  w.end_object();
+}
+
+}  // namespace flexctl::app

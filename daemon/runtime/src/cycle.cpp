@@ -1,0 +1,185 @@
+#include "flexctl/runtime/cycle.hpp"
+
+#include <numbers>
+#include <stdexcept>
+#include <string>
+
+#include "flexctl/hal/sim_daq.hpp"
+#include "flexctl/runtime/telemetry.hpp"
+
+namespace flexctl::runtime {
+
+namespace {
+constexpr double kRadToDeg = 180.0 / std::numbers::pi;
+constexpr double kMetresToMm = 1e3;
+constexpr double kNsToUs = 1e-3;
+
+bool written(hal::IoStatus s) noexcept {
+  return s == hal::IoStatus::kOk || s == hal::IoStatus::kSaturated;
+}
+
+// Writes 0 V to every output. `applied` is 0 V once a write went through; when none did, it is
+// what the backend says the outputs still hold (the sim: the last outputs, which a failed write
+// leaves on the amplifiers; hardware: NaN, unknown). Recording 0 V regardless would claim a
+// safe state that a failing card never reached.
+hal::IoStatus zero_outputs(hal::Daq& daq, mpc::Vec2& applied) noexcept {
+  hal::IoStatus s = daq.make_safe();
+  if (written(s)) {
+    applied = {0.0, 0.0};
+    return s;
+  }
+  // Once more, through write(), which also reports what the outputs hold when it fails.
+  hal::DaqOutputs held;
+  s = daq.write(hal::DaqOutputs{}, held);
+  applied = written(s) ? mpc::Vec2{0.0, 0.0} : mpc::Vec2{held.v_m_v, held.v_p_v};
+  return s;
+}
+}  // namespace
+
+CycleHistory::CycleHistory(int capacity) {
+  if (capacity < 1) {
+    throw std::invalid_argument("supervisor.history_cycles (" + std::to_string(capacity) +
+                                ") must be >= 1");
+  }
+  ring_.resize(static_cast<std::size_t>(capacity));
+}
+
+void CycleHistory::push(const CycleRecord& rec) noexcept {
+  ring_[next_] = rec;
+  next_ = next_ + 1 == ring_.size() ? 0 : next_ + 1;
+  if (size_ < ring_.size()) ++size_;
+}
+
+std::vector<CycleRecord> CycleHistory::snapshot() const {
+  std::vector<CycleRecord> out;
+  out.reserve(size_);
+  const std::size_t cap = ring_.size();
+  std::size_t i = (next_ + cap - size_) % cap;
+  for (std::size_t n = 0; n < size_; ++n) {
+    out.push_back(ring_[i]);
+    i = i + 1 == cap ? 0 : i + 1;
+  }
+  return out;
+}
+
+ControlCycle::ControlCycle(hal::Daq& daq, mpc::Scheme& scheme,
+                           const config::SupervisorParams& supervisor, int overrun_burst,
+                           const SensorContext& sensors, const CycleOptions& options)
+    : daq_(daq),
+      scheme_law_(std::in_place, scheme),
+      law_(&*scheme_law_),
+      supervisor_(supervisor, overrun_burst, sensors),
+      history_(supervisor.history_cycles),
+      options_(options),
+      theta_gain_v_per_rad_(sensors.theta_gain_v_per_rad) {}
+
+ControlCycle::ControlCycle(hal::Daq& daq, CycleLaw& law, const config::SupervisorParams& supervisor,
+                           int overrun_burst, const SensorContext& sensors,
+                           const CycleOptions& options)
+    : daq_(daq),
+      law_(&law),
+      supervisor_(supervisor, overrun_burst, sensors),
+      history_(supervisor.history_cycles),
+      options_(options),
+      theta_gain_v_per_rad_(sensors.theta_gain_v_per_rad) {}
+
+void ControlCycle::note_fault(SupervisorState before, std::uint64_t sample, double t_s) noexcept {
+  state_before_ = before;
+  fault_sample_ = sample;
+  fault_t_s_ = t_s;
+}
+
+const CycleRecord& ControlCycle::step(const CycleInput& in) noexcept {
+  CycleRecord& r = rec_;
+  r = CycleRecord{};
+  r.sample = in.sample;
+  r.t_s = in.t_s;
+  r.wake_late_us = in.wake_late_us;
+  r.overrun = in.overrun;
+  const SupervisorState before = supervisor_.state();
+
+  r.read_status = daq_.read(in_);
+  r.y = {in_.v_theta_v, in_.v_vib_v};
+  r.theta_meas_deg = r.y[0] / theta_gain_v_per_rad_ * kRadToDeg;
+  if (options_.sim != nullptr) {
+    const hal::PlantTruth truth = options_.sim->truth();
+    r.theta_true_deg = truth.theta_rad * kRadToDeg;
+    r.tip_true_mm = truth.tip_m * kMetresToMm;
+  }
+  (void)supervisor_.check_inputs(r.read_status, in_, in.overrun);
+
+  if (disarm_requested_) {
+    arm_requested_ = false;
+    supervisor_.disarm();
+  } else if (arm_requested_) {
+    arm_requested_ = false;
+    // Still SAFE here means this sample's input checks all passed.
+    if (supervisor_.state() == SupervisorState::kSafe && supervisor_.arm()) {
+      law_->reset(r.y, mpc::Vec2{0.0, 0.0});  // SAFE held 0 V: bumpless from rest
+    }
+  }
+
+  if (supervisor_.state() == SupervisorState::kArmed) {
+    r.controlled = true;
+    r.dmc_status = law_->update(r.y, r.u_cmd);
+    r.qp_iterations = law_->last_qp_iterations();
+    if (const FaultInfo f = law_->fault(); f.fault != Fault::kNone) {
+      supervisor_.trip(f);  // FAULT below: the law's outputs of this sample are never written
+    } else {
+      (void)supervisor_.check_control(r.dmc_status, r.u_cmd);
+    }
+  }
+
+  if (supervisor_.state() == SupervisorState::kFault) {
+    // Same sample as the failed check: nothing the controller computed reaches an amplifier.
+    r.write_status = zero_outputs(daq_, r.u_applied);
+  } else {
+    const hal::DaqOutputs cmd{.v_m_v = r.u_cmd[0], .v_p_v = r.u_cmd[1]};
+    hal::DaqOutputs applied;
+    r.write_status = daq_.write(cmd, applied);
+    r.u_applied = {applied.v_m_v, applied.v_p_v};
+    if (supervisor_.check_write(r.write_status, r.u_applied) != Fault::kNone) {
+      // write_status keeps the failed write's status: it is what the fault names.
+      (void)zero_outputs(daq_, r.u_applied);
+    } else if (supervisor_.state() == SupervisorState::kArmed) {
+      // The profile learns the move really applied, never the unclipped one.
+      law_->commit(r.u_applied);
+    }
+  }
+
+  if (before != SupervisorState::kFault && supervisor_.state() == SupervisorState::kFault) {
+    note_fault(before, in.sample, in.t_s);
+  }
+  if (options_.clock != nullptr) {
+    r.compute_us = static_cast<double>(options_.clock() - in.wake_ns) * kNsToUs;
+  }
+  publish(r);
+  return r;
+}
+
+void ControlCycle::publish(CycleRecord& r) noexcept {
+  r.state = supervisor_.state();
+  r.fault = supervisor_.fault();
+  history_.push(r);
+  if (options_.telemetry != nullptr) (void)options_.telemetry->try_push(r);
+}
+
+hal::IoStatus ControlCycle::make_safe() noexcept { return daq_.make_safe(); }
+
+void ControlCycle::trip(const FaultInfo& info, std::uint64_t sample, double t_s) noexcept {
+  const SupervisorState before = supervisor_.state();
+  supervisor_.trip(info);
+  if (before != SupervisorState::kFault) note_fault(before, sample, t_s);
+  // The trip is recorded as a sample of its own, like every other fault's zeroing: the history,
+  // the fault report and the telemetry end on what the outputs hold after it, not on the last
+  // driven sample. Nothing was read or computed in it.
+  CycleRecord& r = rec_;
+  r = CycleRecord{};
+  r.sample = sample;
+  r.t_s = t_s;
+  r.y = {CycleRecord::kNaN, CycleRecord::kNaN};
+  r.write_status = zero_outputs(daq_, r.u_applied);
+  publish(r);
+}
+
+}  // namespace flexctl::runtime

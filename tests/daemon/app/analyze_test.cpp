@@ -1,0 +1,148 @@
+// The stability gate before arming (issue 5): tunings near the shipped defaults whose predicted
+// closed loop is unstable are caught by the analysis, `run` refuses them with exit code 2 unless
+// --force, and `analyze --json` reports the verdict. The analysis itself is checked against the
+// FIR scheme and a log decrement in tests/mpc/analysis_test.cpp.
+#include "flexctl/app/analyze.hpp"
+
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include <array>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <string>
+
+#include "flexctl/app/setup.hpp"
+#include "flexctl/config/config.hpp"
+
+namespace flexctl::app {
+namespace {
+
+config::Config load(const std::string& preset, const std::vector<std::string>& sets = {}) {
+  config::LoadRequest req;
+  req.preset = preset;
+  req.overrides = sets;
+  return config::load(req);
+}
+
+mpc::AnalysisResult analyze(const config::Config& cfg, mpc::SchemeKind k) {
+  const hal::BeamModel plant(cfg.plant);
+  const mpc::PlantStepModels models =
+      exact_step_models(plant, period_s(cfg), model_length_samples(cfg));
+  return analyze_tuning(cfg, plant, k, models);
+}
+
+struct Tuning {
+  const char* preset;
+  const char* set;
+  mpc::SchemeKind scheme;
+};
+
+// One setting away from a shipped preset, each predicted unstable: heavier motor move
+// suppression and a single motor move starve the angle loop of the damping the PZT loop's
+// decentralised action takes away; nearly free PZT moves, a short vibration horizon and the
+// unscaled strain-gauge weight overdrive a mode.
+constexpr Tuning kUnstable[] = {
+    {"paper-simulation", "controller.move_suppression.motor=1", mpc::SchemeKind::kMP},
+    {"paper-simulation", "controller.move_suppression.pzt=0.001", mpc::SchemeKind::kMP},
+    {"paper-simulation", "controller.move_horizon.motor=1", mpc::SchemeKind::kMP},
+    {"paper-simulation", "controller.prediction_horizon.vibration=4", mpc::SchemeKind::kMP},
+    {"lab-rig", "controller.prediction_horizon.vibration=4", mpc::SchemeKind::kMP},
+    {"lab-rig", "controller.output_weight.vibration=1", mpc::SchemeKind::kMC},
+};
+
+TEST(StabilityGate, EveryShippedDefaultIsPredictedStable) {
+  for (const char* preset : {"paper-simulation", "lab-rig"}) {
+    const config::Config cfg = load(preset);
+    for (const mpc::SchemeKind k :
+         {mpc::SchemeKind::kNC, mpc::SchemeKind::kMC, mpc::SchemeKind::kPC, mpc::SchemeKind::kMP,
+          mpc::SchemeKind::kMIMO}) {
+      const mpc::AnalysisResult r = analyze(cfg, k);
+      EXPECT_TRUE(r.stable) << preset << " " << mpc::to_string(k) << " radius "
+                            << r.spectral_radius;
+    }
+  }
+}
+
+TEST(StabilityGate, TuningsNearTheDefaultsThatAreUnstableAreCaught) {
+  for (const Tuning& t : kUnstable) {
+    const config::Config cfg = load(t.preset, {t.set});
+    const mpc::AnalysisResult r = analyze(cfg, t.scheme);
+    EXPECT_FALSE(r.stable) << t.preset << " " << t.set;
+    EXPECT_GT(r.spectral_radius, 1.0) << t.preset << " " << t.set;
+    const hal::BeamModel plant(cfg.plant);
+    const mpc::PlantStepModels models =
+        exact_step_models(plant, period_s(cfg), model_length_samples(cfg));
+    EXPECT_THROW(check_stability(cfg, plant, t.scheme, models, false), UnstableTuningError)
+        << t.preset << " " << t.set;
+    EXPECT_NO_THROW(check_stability(cfg, plant, t.scheme, models, true));
+  }
+}
+
+struct Result {
+  int code = -1;
+  std::string out;
+};
+
+Result run(const std::string& args) {
+  const std::string cmd = std::string(FLEXCTL_BINARY) + " " + args + " 2>&1";
+  Result r;
+  FILE* p = popen(cmd.c_str(), "r");
+  if (p == nullptr) return r;
+  std::array<char, 4096> buf{};
+  while (fgets(buf.data(), buf.size(), p) != nullptr) r.out += buf.data();
+  const int status = pclose(p);
+  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return r;
+}
+
+TEST(StabilityGate, RunRefusesAnUnstableTuningWithExitCode2UnlessForced) {
+  const std::string tuning =
+      "--preset paper-simulation --set controller.move_suppression.pzt=0.001 ";
+  const Result refused = run("run --scheme MP --duration 0.2 " + tuning);
+  EXPECT_EQ(refused.code, 2) << refused.out;
+  EXPECT_NE(refused.out.find("predicted unstable"), std::string::npos) << refused.out;
+  EXPECT_NE(refused.out.find("--force"), std::string::npos) << refused.out;
+  // Forced, it arms (0.2 s is too short to diverge far enough to trip the supervisor).
+  const Result forced = run("run --scheme MP --duration 0.2 --force " + tuning);
+  EXPECT_EQ(forced.code, 0) << forced.out;
+  EXPECT_NE(forced.out.find("armed because of --force"), std::string::npos) << forced.out;
+}
+
+TEST(StabilityGate, AnalyzeJsonReportsTheVerdictAndTheDominantVibration) {
+  const Result bad =
+      run("analyze --json --scheme MP --preset paper-simulation "
+          "--set controller.move_suppression.pzt=0.001");
+  EXPECT_EQ(bad.code, 0) << bad.out;
+  EXPECT_NE(bad.out.find("\"stable\":false"), std::string::npos) << bad.out;
+  const Result good = run("analyze --json --scheme MP");
+  EXPECT_EQ(good.code, 0) << good.out;
+  EXPECT_NE(good.out.find("\"stable\":true"), std::string::npos) << good.out;
+  EXPECT_NE(good.out.find("\"vibration\":{\"freq_hz\":"), std::string::npos) << good.out;
+  EXPECT_NE(good.out.find("\"poles\":[{\"re\":"), std::string::npos) << good.out;
+  // lab-rig (the default preset) ships the observer correction, and it is the loop analysed.
+  EXPECT_NE(good.out.find("\"correction_modelled\":\"observer\""), std::string::npos) << good.out;
+  EXPECT_NE(good.out.find("\"observers\":1"), std::string::npos) << good.out;
+  const Result bias = run("analyze --json --scheme MP --preset paper-simulation");
+  EXPECT_NE(bias.out.find("\"correction_modelled\":\"bias\""), std::string::npos) << bias.out;
+  EXPECT_NE(bias.out.find("\"observers\":0"), std::string::npos) << bias.out;
+}
+
+// `simulate --out` writes the paper-style figures (Figs. 6-13) through tools/plot_simulation.py;
+// the CSVs carry '#' comment lines before the header, which the script must skip.
+TEST(SimulateCli, OutWritesTelemetryAndTheFigures) {
+  char tmpl[] = "/tmp/flexctl-simulate-out-XXXXXX";
+  ASSERT_NE(mkdtemp(tmpl), nullptr);
+  const std::string dir = tmpl;
+  const Result r = run("simulate --scheme all --duration 2 --out " + dir);
+  EXPECT_EQ(r.code, 0) << r.out;
+  for (const char* f :
+       {"telemetry_NC.csv", "trace_MP.csv", "fig_MP.png", "fig_MC.png", "fig_tip_all.png"}) {
+    EXPECT_TRUE(std::filesystem::is_regular_file(dir + "/" + f)) << f << "\n" << r.out;
+  }
+  std::filesystem::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace flexctl::app
