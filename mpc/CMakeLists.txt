@@ -3,6 +3,7 @@ add_library(flexctl_mpc
   src/kernels.cpp
   src/dmc_model.cpp
   src/profile.cpp
+  src/dmc_status.cpp
   src/dmc.cpp
   src/scheme.cpp
   src/qp.cpp

@@ -5,6 +5,8 @@
 #include <stdexcept>
 #include <string>
 
+#include "flexctl/mpc/constrained.hpp"
+
 namespace flexctl::mpc {
 
 namespace {
@@ -80,8 +82,33 @@ DmcController::DmcController(const DmcModel& model, DisturbanceObserver& observe
   }
 }
 
+void DmcController::constrain(ConstrainedDmc& constrained) {
+  if (&constrained.model() != model_) {
+    throw std::invalid_argument("DmcController::constrain: the solver is built on another model");
+  }
+  constrained_ = &constrained;
+}
+
+DmcStatus DmcController::update(const Eigen::Ref<const Eigen::VectorXd>& y,
+                                const Eigen::Ref<const Eigen::VectorXd>& y_sp,
+                                const Eigen::Ref<const Eigen::VectorXd>& u_prev,
+                                Eigen::Ref<Eigen::VectorXd> du) noexcept {
+  correct(y);
+  if (constrained_ == nullptr) {
+    iterations_ = 0;
+    compute(y, y_sp, du);
+    return DmcStatus::kUnconstrained;
+  }
+  compute_error(y, y_sp);
+  const DmcStatus status = constrained_->solve(e_, f_, u_prev, du);
+  iterations_ = constrained_->iterations();
+  return status;
+}
+
 void DmcController::reset(const Eigen::Ref<const Eigen::VectorXd>& y) noexcept {
   profiles_.reset(y);
+  if (constrained_ != nullptr) constrained_->reset();
+  iterations_ = 0;
   if (observer_ != nullptr) observer_->reset();
   d_.setZero();
   bias_sum_.setZero();

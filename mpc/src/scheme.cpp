@@ -13,20 +13,6 @@
 
 namespace flexctl::mpc {
 
-std::string_view to_string(DmcStatus s) noexcept {
-  switch (s) {
-    case DmcStatus::kUnconstrained:
-      return "unconstrained";
-    case DmcStatus::kConstrained:
-      return "constrained";
-    case DmcStatus::kIterationLimit:
-      return "iteration_limit";
-    case DmcStatus::kNonFiniteInput:
-      return "non_finite_input";
-  }
-  return "unknown";
-}
-
 std::string_view to_string(SchemeKind k) noexcept {
   switch (k) {
     case SchemeKind::kNC:
@@ -102,7 +88,6 @@ class ComposedScheme final : public Scheme {
         l.y(static_cast<Eigen::Index>(i)) = y[static_cast<std::size_t>(l.cvs[i])];
       }
       l.controller->reset(l.y);
-      if (l.constrained) l.constrained->reset();
     }
     qp_iterations_ = 0;
   }
@@ -122,21 +107,12 @@ class ComposedScheme final : public Scheme {
       for (std::size_t i = 0; i < l.cvs.size(); ++i) {
         l.y(static_cast<Eigen::Index>(i)) = y[static_cast<std::size_t>(l.cvs[i])];
       }
-      l.controller->correct(l.y);
-      if (l.constrained) {
-        l.controller->compute_error(l.y, l.y_sp);
-        for (std::size_t j = 0; j < l.mvs.size(); ++j) {
-          l.u_prev(static_cast<Eigen::Index>(j)) = u_prev_[static_cast<std::size_t>(l.mvs[j])];
-        }
-        // Each controller solves its own QP; the scheme reports the worst outcome (the
-        // enumerators are ordered unconstrained < constrained < iteration limit).
-        status =
-            std::max(status, l.constrained->solve(l.controller->error(),
-                                                  l.controller->free_response(), l.u_prev, l.du));
-        qp_iterations_ = std::max(qp_iterations_, l.constrained->iterations());
-      } else {
-        l.controller->compute(l.y, l.y_sp, l.du);
+      for (std::size_t j = 0; j < l.mvs.size(); ++j) {
+        l.u_prev(static_cast<Eigen::Index>(j)) = u_prev_[static_cast<std::size_t>(l.mvs[j])];
       }
+      // Each controller solves its own problem; the scheme reports the worst outcome.
+      status = std::max(status, l.controller->update(l.y, l.y_sp, l.u_prev, l.du));
+      qp_iterations_ = std::max(qp_iterations_, l.controller->last_iterations());
       for (std::size_t j = 0; j < l.mvs.size(); ++j) {
         const auto mv = static_cast<std::size_t>(l.mvs[j]);
         u[mv] = u_prev_[mv] + l.du(static_cast<Eigen::Index>(j));
@@ -351,6 +327,7 @@ std::unique_ptr<Scheme> make_scheme(const ControllerParams& params, const PlantS
     if (params.constraints.enabled) {
       l.constrained = std::make_unique<ConstrainedDmc>(
           *l.model, controller_limits(params.constraints, rig, l.cvs, l.mvs));
+      l.controller->constrain(*l.constrained);
     }
     l.du = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(l.mvs.size()));
     l.u_prev = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(l.mvs.size()));

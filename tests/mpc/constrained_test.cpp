@@ -19,6 +19,7 @@
 #include <vector>
 
 #include "flexctl/mpc/dmc.hpp"
+#include "flexctl/mpc/scheme.hpp"
 #include "mpc/test_models.hpp"
 
 namespace flexctl::mpc {
@@ -462,6 +463,59 @@ TEST(SchemeConstraints, AreRefusedWithoutThePotentiometerGain) {
   EXPECT_NO_THROW((void)make_scheme(params, models, 0.01, 0.3, rig));
   params.constraints.enabled = false;
   EXPECT_NO_THROW((void)make_scheme(params, models, 0.01, 0.3));
+}
+
+// DmcController::update is the whole protocol of one sample: with constraints it must give the
+// moves, status and iterations of correct + compute_error + ConstrainedDmc::solve on a twin
+// controller, bit for bit, and without them those of correct + compute (the paper's gain).
+TEST(DmcControllerUpdate, EqualsTheStepsItComposesWithAndWithoutConstraints) {
+  std::mt19937 rng{42};
+  const DmcModel m = make_model(random_models(rng, 2, 1, 60), {8, 8}, {2}, 0.5);
+  const DmcLimits lim{.mvs = {MvLimits{.min_v = -0.4, .max_v = 0.4, .rate_v = 0.1}},
+                      .cvs = {CvLimits{}, CvLimits{}}};
+  ConstrainedDmc solver_a(m, lim), solver_b(m, lim);
+  DmcController constrained(m), twin(m), plain(m), plain_twin(m);
+  constrained.constrain(solver_a);
+  const Eigen::VectorXd y0 = Eigen::VectorXd::Zero(2);
+  for (DmcController* c : {&constrained, &twin, &plain, &plain_twin}) c->reset(y0);
+  solver_b.reset();
+  Eigen::VectorXd y(2), y_sp(2), u_prev = Eigen::VectorXd::Zero(1);
+  Eigen::VectorXd du_a(1), du_b(1), du_c(1), du_d(1);
+  y_sp << 1.0, 0.0;
+  int constrained_samples = 0;
+  for (int k = 0; k < 200; ++k) {
+    y << uniform(rng, -0.2, 0.2), uniform(rng, -0.1, 0.1);
+    const DmcStatus s = constrained.update(y, y_sp, u_prev, du_a);
+    twin.correct(y);
+    twin.compute_error(y, y_sp);
+    const DmcStatus s_twin = solver_b.solve(twin.error(), twin.free_response(), u_prev, du_b);
+    ASSERT_EQ(s, s_twin) << "sample " << k;
+    ASSERT_EQ(du_a(0), du_b(0)) << "sample " << k;
+    ASSERT_EQ(constrained.last_iterations(), solver_b.iterations()) << "sample " << k;
+    constrained_samples += s == DmcStatus::kConstrained;
+
+    ASSERT_EQ(plain.update(y, y_sp, u_prev, du_c), DmcStatus::kUnconstrained);
+    plain_twin.correct(y);
+    plain_twin.compute(y, y_sp, du_d);
+    ASSERT_EQ(du_c(0), du_d(0)) << "sample " << k;
+    ASSERT_EQ(plain.last_iterations(), 0);
+
+    u_prev(0) += du_a(0);
+    constrained.commit(du_a);
+    twin.commit(du_a);
+    plain.commit(du_c);
+    plain_twin.commit(du_c);
+  }
+  EXPECT_GT(constrained_samples, 0);  // the limits bound, so the QP path was exercised
+}
+
+TEST(DmcControllerUpdate, RefusesASolverBuiltOnAnotherModel) {
+  std::mt19937 rng{42};
+  const DmcModel m = make_model(random_models(rng, 1, 1, 40), {5}, {2}, 1.0);
+  const DmcModel other = make_model(random_models(rng, 1, 1, 40), {5}, {2}, 1.0);
+  ConstrainedDmc solver(other, DmcLimits{.mvs = {MvLimits{}}, .cvs = {CvLimits{}}});
+  DmcController c(m);
+  EXPECT_THROW(c.constrain(solver), std::invalid_argument);
 }
 
 }  // namespace

@@ -11,8 +11,8 @@
 #include <vector>
 
 #include "flexctl/mpc/dmc_model.hpp"
+#include "flexctl/mpc/dmc_status.hpp"
 #include "flexctl/mpc/qp.hpp"
-#include "flexctl/mpc/scheme.hpp"
 
 namespace flexctl::mpc {
 
@@ -119,6 +119,7 @@ class ConstrainedDmc {
   /// eps, the curvature of every slack in the QP (lambda_min of the model's Hessian).
   [[nodiscard]] double slack_curvature() const noexcept { return eps_; }
   [[nodiscard]] const DmcLimits& limits() const noexcept { return limits_; }
+  [[nodiscard]] const DmcModel& model() const noexcept { return *model_; }
   [[nodiscard]] const QpSolver& qp() const noexcept { return qp_; }
 
  private:

@@ -8,10 +8,13 @@
 #include <vector>
 
 #include "flexctl/mpc/dmc_model.hpp"
+#include "flexctl/mpc/dmc_status.hpp"
 #include "flexctl/mpc/observer.hpp"
 #include "flexctl/mpc/profile.hpp"
 
 namespace flexctl::mpc {
+
+class ConstrainedDmc;
 
 /// Per-run state of a DMC controller: the predicted-output profiles of its CVs, the PDT and
 /// error workspace. Sized from the model at construction; every
@@ -40,8 +43,27 @@ class DmcController {
 
   [[nodiscard]] const DmcModel& model() const noexcept { return *model_; }
 
-  /// Bumpless arm: every profile sample equals the measured output y (n_cv), no past moves.
+  /// Solves this controller's moves under the limits of `constrained` (built on the same model)
+  /// instead of the paper's unconstrained gain. The solver becomes this controller's per-run state
+  /// and must outlive it. Setup only. @throws std::invalid_argument if it is for another model.
+  void constrain(ConstrainedDmc& constrained);
+
+  /// One control step, the protocol a scheme runs for each of its controllers: the correction
+  /// from the measurement y (n_cv), then the first moves du (n_mv) toward the setpoints y_sp
+  /// (n_cv), by the gain K1 (kUnconstrained) or, when constrained, by the constrained solve from
+  /// the outputs held so far u_prev (n_mv) [V]. The moves are not committed: `commit` them with
+  /// what the actuators really got. @note Real-time safe: noexcept, allocation-free (tested).
+  [[nodiscard]] DmcStatus update(const Eigen::Ref<const Eigen::VectorXd>& y,
+                                 const Eigen::Ref<const Eigen::VectorXd>& y_sp,
+                                 const Eigen::Ref<const Eigen::VectorXd>& u_prev,
+                                 Eigen::Ref<Eigen::VectorXd> du) noexcept;
+
+  /// Active-set iterations the last `update` spent (0 when unconstrained).
   /// @note Real-time safe.
+  [[nodiscard]] int last_iterations() const noexcept { return iterations_; }
+
+  /// Bumpless arm: every profile sample equals the measured output y (n_cv), no past moves; a
+  /// constrained solve starts cold. @note Real-time safe.
   void reset(const Eigen::Ref<const Eigen::VectorXd>& y) noexcept;
 
   /// Disturbance correction: d_i = y_i - yhat_i(t|t-1) added to CV i's whole profile; with
@@ -91,6 +113,8 @@ class DmcController {
 
  private:
   const DmcModel* model_;
+  ConstrainedDmc* constrained_ = nullptr;  // null: the paper's unconstrained gain
+  int iterations_ = 0;
   PredictedProfiles profiles_;
   Correction correction_;
   DisturbanceObserver* observer_ = nullptr;

@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "flexctl/mpc/dmc_model.hpp"
+#include "flexctl/mpc/dmc_status.hpp"
 #include "flexctl/mpc/observer.hpp"
 #include "flexctl/mpc/params.hpp"
 #include "flexctl/mpc/realization.hpp"
@@ -19,18 +20,6 @@
 
 namespace flexctl::mpc {
 
-/// Outcome of one control step. Constrained and iteration-limit outcomes are normal operation.
-enum class DmcStatus : std::uint8_t {
-  kUnconstrained,   ///< the unconstrained move satisfied every limit (or no limits are set)
-  kConstrained,     ///< the constrained optimum was found by the active-set solve
-  kIterationLimit,  ///< the QP gave no solution within its iteration cap; the documented
-                    ///< fallback move was used (see ConstrainedDmc)
-  kNonFiniteInput,  ///< a measurement was not finite; the moves are zero
-};
-inline constexpr int kDmcStatusCount = 4;
-
-/// Name of a status as used in JSON and telemetry. @note Real-time safe.
-[[nodiscard]] std::string_view to_string(DmcStatus s) noexcept;
 /// Parses "NC", "MC", "PC", "MP", "MIMO". @throws std::invalid_argument otherwise.
 [[nodiscard]] SchemeKind parse_scheme(std::string_view name);
 /// "NC", "MC", ... @note Real-time safe.
