@@ -49,6 +49,7 @@ file(CONFIGURE OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/generated/presets.cpp
 
 add_library(flexctl_config
   src/config.cpp
+  src/errors.cpp
   src/fields.cpp
   src/yaml_tree.cpp
   src/model_file.cpp

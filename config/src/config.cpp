@@ -2,10 +2,14 @@
 
 #include <algorithm>
 #include <cctype>
+#include <cerrno>
 #include <charconv>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
 #include <initializer_list>
 #include <limits>
 #include <map>
@@ -13,9 +17,11 @@
 #include <optional>
 #include <string>
 #include <string_view>
+#include <system_error>
 #include <utility>
 #include <vector>
 
+#include "errors.hpp"
 #include "fields.hpp"
 #include "presets.hpp"
 #include "yaml_tree.hpp"
@@ -27,6 +33,7 @@ using detail::ConfigField;
 using detail::Field;
 using detail::Overload;
 using detail::shorten;
+using detail::shown;
 using detail::SiteField;
 using detail::Source;
 using detail::YamlNode;
@@ -40,13 +47,6 @@ struct Origin {
   Layer layer = Layer::kDefault;
   std::string where;  ///< "rig.yaml:41", "--set plant.modes=12"; empty for struct defaults
 };
-
-/// The value as the user wrote it, for messages.
-std::string shown(const YamlNode& node) {
-  if (node.kind != YamlNode::Kind::kScalar) return std::string(detail::describe(node.kind));
-  if (!node.plain) return "\"" + shorten(node.text) + "\"";
-  return shorten(node.text);
-}
 
 std::string join_path(std::string_view parent, std::string_view child) {
   if (parent.empty()) return std::string(child);
@@ -160,7 +160,7 @@ class Builder {
           "--preset (" +
           source.name + ")");
     }
-    const YamlNode value = detail::parse_yaml(assignment.substr(eq + 1), source);
+    const YamlNode value = detail::parse_document(assignment.substr(eq + 1), source);
     Context ctx{source, Layer::kOverride, {}};
     apply(key, 0, value, ctx);
   }
@@ -729,6 +729,45 @@ std::string preset_named_in(const YamlNode& root, const Source& source) {
   return "";
 }
 
+/// Reads a whole configuration file: missing, not a regular file, unreadable or larger than
+/// kMaxTextBytes is an error.
+std::string read_config_file(const std::string& path) {
+  if (path.empty()) throw ConfigError("config file name is empty");
+  std::error_code ec;
+  const auto status = std::filesystem::status(path, ec);
+  if (ec || !std::filesystem::exists(status)) {
+    throw ConfigError("cannot read config file " + path + ": " +
+                      (ec ? ec.message() : std::string("no such file")));
+  }
+  if (std::filesystem::is_directory(status)) {
+    throw ConfigError("config file " + path + " is a directory, not a YAML file");
+  }
+  if (!std::filesystem::is_regular_file(status)) {
+    throw ConfigError("config file " + path + " is not a regular file");
+  }
+  const auto size = std::filesystem::file_size(path, ec);
+  if (!ec && size > detail::kMaxTextBytes) {
+    throw ConfigError("config file " + path + " is " + std::to_string(size) + " bytes; at most " +
+                      std::to_string(detail::kMaxTextBytes) + " bytes are accepted");
+  }
+  std::ifstream in(path, std::ios::binary);
+  if (!in) {
+    throw ConfigError("cannot open config file " + path + ": " + std::strerror(errno));
+  }
+  // Read one byte past the limit so a file that grew after the size check is still refused.
+  std::string text(detail::kMaxTextBytes + 1, '\0');
+  in.read(text.data(), static_cast<std::streamsize>(text.size()));
+  if (in.bad()) {
+    throw ConfigError("cannot read config file " + path + ": " + std::strerror(errno));
+  }
+  text.resize(static_cast<std::size_t>(in.gcount()));
+  if (text.size() > detail::kMaxTextBytes) {
+    throw ConfigError("config file " + path + " is larger than " +
+                      std::to_string(detail::kMaxTextBytes) + " bytes");
+  }
+  return text;
+}
+
 }  // namespace
 
 std::vector<std::string> preset_names() {
@@ -742,8 +781,8 @@ Config load(const LoadRequest& request) {
   const Source file_source{request.config_file, true};
   std::string file_preset;
   if (!request.config_file.empty()) {
-    const std::string text = detail::read_config_file(request.config_file);
-    file_root = detail::parse_yaml(text, file_source);
+    const std::string text = read_config_file(request.config_file);
+    file_root = detail::parse_document(text, file_source);
     file_preset = preset_named_in(*file_root, file_source);
   }
 
@@ -761,7 +800,7 @@ Config load(const LoadRequest& request) {
 
   Builder builder;
   const Source preset_source{"built-in preset " + std::string(preset->file), true};
-  const YamlNode preset_root = detail::parse_yaml(preset->text, preset_source);
+  const YamlNode preset_root = detail::parse_document(preset->text, preset_source);
   const std::string self = preset_named_in(preset_root, preset_source);
   if (!self.empty() && self != preset->name) {
     throw ConfigError("built-in preset " + std::string(preset->file) + " names preset " + self +

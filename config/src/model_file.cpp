@@ -17,6 +17,7 @@
 #include <string_view>
 #include <utility>
 
+#include "errors.hpp"
 #include "yaml_tree.hpp"
 
 namespace flexctl::config {
@@ -476,7 +477,7 @@ void write_model_file(const std::string& path, const mpc::PlantStepModels& model
 ModelFile read_model_file(const std::string& path) {
   const std::string text = read_text(path);
   const Source source{path, true};
-  const YamlNode root = detail::parse_yaml(text, source);
+  const YamlNode root = detail::parse_document(text, source);
   const Reader rd(source);
   if (root.kind == YamlNode::Kind::kNull) {
     rd.fail(root.line, "the file is empty: truncated or not written by flexctl identify");

@@ -5,18 +5,11 @@
 #include <yaml-cpp/mark.h>
 #include <yaml-cpp/parser.h>
 
-#include <cerrno>
 #include <cstdint>
 #include <cstdio>
-#include <cstring>
-#include <filesystem>
-#include <fstream>
 #include <sstream>
-#include <system_error>
 #include <unordered_map>
 #include <utility>
-
-#include "flexctl/config/config.hpp"
 
 namespace flexctl::config::detail {
 namespace {
@@ -26,7 +19,7 @@ constexpr std::string_view kNoAliases =
     "them is how alias bombs exhaust memory); write the values out";
 
 [[noreturn]] void fail(const Source& source, int line, std::string_view what) {
-  throw ConfigError(std::string(what) + " (" + source.at(line) + ")");
+  throw YamlError(std::string(what), source, line);
 }
 
 /// True if a node can start at column k of line l: a quote there opens a quoted scalar (a quote
@@ -400,6 +393,11 @@ std::string shorten(std::string_view s) {
   return std::string(s.substr(0, cut)) + "...";
 }
 
+YamlError::YamlError(const std::string& message, const Source& source, int line)
+    : std::runtime_error(message + " (" + source.at(line) + ")"),
+      source_name_(source.name),
+      line_(source.has_lines && line > 0 ? line : 0) {}
+
 std::string Source::at(int line) const {
   if (!has_lines || line <= 0) return name;
   return name + ":" + std::to_string(line);
@@ -419,6 +417,12 @@ std::string_view describe(YamlNode::Kind kind) noexcept {
   return "a node";
 }
 
+std::string shown(const YamlNode& node) {
+  if (node.kind != YamlNode::Kind::kScalar) return std::string(describe(node.kind));
+  if (!node.plain) return "\"" + shorten(node.text) + "\"";
+  return shorten(node.text);
+}
+
 YamlNode parse_yaml(std::string_view text, const Source& source) {
   if (text.size() > kMaxTextBytes) {
     fail(source, 0,
@@ -433,7 +437,7 @@ YamlNode parse_yaml(std::string_view text, const Source& source) {
     YAML::Parser parser(in);
     while (parser.HandleNextDocument(builder)) {
     }
-  } catch (const ConfigError&) {
+  } catch (const YamlError&) {
     throw;
   } catch (const YAML::Exception& e) {
     const int line = e.mark.line < 0 ? 0 : e.mark.line + 1;
@@ -446,43 +450,6 @@ YamlNode parse_yaml(std::string_view text, const Source& source) {
   YamlNode root = builder.take_root();
   if (root.line == 0) root.line = 1;
   return root;
-}
-
-std::string read_config_file(const std::string& path) {
-  if (path.empty()) throw ConfigError("config file name is empty");
-  std::error_code ec;
-  const auto status = std::filesystem::status(path, ec);
-  if (ec || !std::filesystem::exists(status)) {
-    throw ConfigError("cannot read config file " + path + ": " +
-                      (ec ? ec.message() : std::string("no such file")));
-  }
-  if (std::filesystem::is_directory(status)) {
-    throw ConfigError("config file " + path + " is a directory, not a YAML file");
-  }
-  if (!std::filesystem::is_regular_file(status)) {
-    throw ConfigError("config file " + path + " is not a regular file");
-  }
-  const auto size = std::filesystem::file_size(path, ec);
-  if (!ec && size > kMaxTextBytes) {
-    throw ConfigError("config file " + path + " is " + std::to_string(size) + " bytes; at most " +
-                      std::to_string(kMaxTextBytes) + " bytes are accepted");
-  }
-  std::ifstream in(path, std::ios::binary);
-  if (!in) {
-    throw ConfigError("cannot open config file " + path + ": " + std::strerror(errno));
-  }
-  // Read one byte past the limit so a file that grew after the size check is still refused.
-  std::string text(kMaxTextBytes + 1, '\0');
-  in.read(text.data(), static_cast<std::streamsize>(text.size()));
-  if (in.bad()) {
-    throw ConfigError("cannot read config file " + path + ": " + std::strerror(errno));
-  }
-  text.resize(static_cast<std::size_t>(in.gcount()));
-  if (text.size() > kMaxTextBytes) {
-    throw ConfigError("config file " + path + " is larger than " + std::to_string(kMaxTextBytes) +
-                      " bytes");
-  }
-  return text;
 }
 
 }  // namespace flexctl::config::detail

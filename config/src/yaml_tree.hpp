@@ -6,6 +6,7 @@
 /// returned as a small tree whose every node carries its 1-based line.
 
 #include <cstddef>
+#include <stdexcept>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -24,6 +25,23 @@ struct Source {
 
   /// "name:line", or just the name for sources without lines.
   [[nodiscard]] std::string at(int line) const;
+};
+
+/// Text the YAML layer refuses. `what()` is the message followed by its location, as in
+/// `duplicate key plant.modes (first at line 3) (rig.yaml:7)`; the config layer passes that text
+/// on unchanged.
+class YamlError : public std::runtime_error {
+ public:
+  YamlError(const std::string& message, const Source& source, int line);
+
+  /// Name of the text: the file path, `built-in preset lab-rig.yaml` or `--set key=value`.
+  [[nodiscard]] const std::string& source_name() const noexcept { return source_name_; }
+  /// 1-based line of the error; 0 when the source has no lines (`--set`) or none applies.
+  [[nodiscard]] int line() const noexcept { return line_; }
+
+ private:
+  std::string source_name_;
+  int line_;
 };
 
 /// One YAML node. Maps keep their entries in order as alternating key, value in `items`.
@@ -51,13 +69,13 @@ struct YamlNode {
 /// Human name of a node kind for messages ("a mapping", "a sequence", ...).
 [[nodiscard]] std::string_view describe(YamlNode::Kind kind) noexcept;
 
+/// The value as the user wrote it, for messages: a scalar shortened, with its quotes if it had
+/// any; a container or an empty value described.
+[[nodiscard]] std::string shown(const YamlNode& node);
+
 /// Parses one YAML document; an empty document gives a kNull root.
-/// @throws ConfigError on oversized, binary or malformed text, nesting deeper than kMaxDepth,
+/// @throws YamlError on oversized, binary or malformed text, nesting deeper than kMaxDepth,
 /// anchors, aliases, tags, duplicate keys, non-scalar keys or more than one document.
 [[nodiscard]] YamlNode parse_yaml(std::string_view text, const Source& source);
-
-/// Reads a whole configuration file. @throws ConfigError if it is missing, not a regular file,
-/// unreadable or larger than kMaxTextBytes.
-[[nodiscard]] std::string read_config_file(const std::string& path);
 
 }  // namespace flexctl::config::detail
