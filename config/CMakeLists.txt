@@ -50,6 +50,7 @@ file(CONFIGURE OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/generated/presets.cpp
 add_library(flexctl_config
   src/config.cpp
   src/errors.cpp
+  src/to_yaml.cpp
   src/fields.cpp
   src/yaml_tree.cpp
   src/model_file.cpp
