@@ -52,6 +52,7 @@ add_library(flexctl_config
   src/errors.cpp
   src/to_yaml.cpp
   src/fields.cpp
+  src/preset_lookup.cpp
   src/yaml_tree.cpp
   src/model_file.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/generated/presets.cpp

@@ -23,7 +23,7 @@
 
 #include "errors.hpp"
 #include "fields.hpp"
-#include "presets.hpp"
+#include "preset_lookup.hpp"
 #include "yaml_tree.hpp"
 
 namespace flexctl::config {
@@ -31,6 +31,8 @@ namespace {
 
 using detail::ConfigField;
 using detail::Field;
+using detail::join_path;
+using detail::list_of;
 using detail::Overload;
 using detail::shorten;
 using detail::shown;
@@ -47,17 +49,6 @@ struct Origin {
   Layer layer = Layer::kDefault;
   std::string where;  ///< "rig.yaml:41", "--set plant.modes=12"; empty for struct defaults
 };
-
-std::string join_path(std::string_view parent, std::string_view child) {
-  if (parent.empty()) return std::string(child);
-  return std::string(parent) + "." + std::string(child);
-}
-
-std::string list_of(const std::vector<std::string>& names) {
-  std::string out;
-  for (const std::string& n : names) out += (out.empty() ? "" : ", ") + n;
-  return out;
-}
 
 // ---- scalar syntax (YAML 1.2 core schema, decimal only) ------------------------------------
 
@@ -697,38 +688,6 @@ class Validator {
   const Builder& b_;
 };
 
-const detail::BuiltinPreset* find_preset(std::string_view name) {
-  for (const detail::BuiltinPreset& p : detail::builtin_presets()) {
-    if (p.name == name) return &p;
-  }
-  return nullptr;
-}
-
-std::string unknown_preset(std::string_view name) {
-  const std::vector<std::string> names = preset_names();
-  const std::string best = detail::closest(name, names);
-  return "unknown preset " + shorten(name) + (best.empty() ? "" : ", did you mean " + best + "?") +
-         " (built-in presets: " + list_of(names) + ")";
-}
-
-/// The `preset:` of a parsed file, validated like any key; empty if the file names none.
-std::string preset_named_in(const YamlNode& root, const Source& source) {
-  if (root.kind != YamlNode::Kind::kMap) return "";
-  for (std::size_t i = 0; i < root.map_size(); ++i) {
-    if (root.key(i).text != "preset") continue;
-    const YamlNode& v = root.value(i);
-    if (v.kind != YamlNode::Kind::kScalar) {
-      throw ConfigError("preset (" + shown(v) + ") must be one of " + list_of(preset_names()) +
-                        " (" + source.at(v.line) + ")");
-    }
-    if (find_preset(v.text) == nullptr) {
-      throw ConfigError("preset: " + unknown_preset(v.text) + " (" + source.at(v.line) + ")");
-    }
-    return v.text;
-  }
-  return "";
-}
-
 /// Reads a whole configuration file: missing, not a regular file, unreadable or larger than
 /// kMaxTextBytes is an error.
 std::string read_config_file(const std::string& path) {
@@ -770,12 +729,6 @@ std::string read_config_file(const std::string& path) {
 
 }  // namespace
 
-std::vector<std::string> preset_names() {
-  std::vector<std::string> names;
-  for (const detail::BuiltinPreset& p : detail::builtin_presets()) names.emplace_back(p.name);
-  return names;
-}
-
 Config load(const LoadRequest& request) {
   std::optional<YamlNode> file_root;
   const Source file_source{request.config_file, true};
@@ -783,25 +736,25 @@ Config load(const LoadRequest& request) {
   if (!request.config_file.empty()) {
     const std::string text = read_config_file(request.config_file);
     file_root = detail::parse_document(text, file_source);
-    file_preset = preset_named_in(*file_root, file_source);
+    file_preset = detail::preset_named_in(*file_root, file_source);
   }
 
   std::string preset_name(kDefaultPreset);
   if (!request.preset.empty()) {
-    if (find_preset(request.preset) == nullptr) {
-      throw ConfigError(unknown_preset(request.preset) + " (--preset)");
+    if (detail::find_preset(request.preset) == nullptr) {
+      throw ConfigError(detail::unknown_preset_message(request.preset) + " (--preset)");
     }
     preset_name = request.preset;
   } else if (!file_preset.empty()) {
     preset_name = file_preset;
   }
-  const detail::BuiltinPreset* preset = find_preset(preset_name);
-  if (preset == nullptr) throw ConfigError(unknown_preset(preset_name));
+  const detail::BuiltinPreset* preset = detail::find_preset(preset_name);
+  if (preset == nullptr) throw ConfigError(detail::unknown_preset_message(preset_name));
 
   Builder builder;
   const Source preset_source{"built-in preset " + std::string(preset->file), true};
   const YamlNode preset_root = detail::parse_document(preset->text, preset_source);
-  const std::string self = preset_named_in(preset_root, preset_source);
+  const std::string self = detail::preset_named_in(preset_root, preset_source);
   if (!self.empty() && self != preset->name) {
     throw ConfigError("built-in preset " + std::string(preset->file) + " names preset " + self +
                       " instead of itself");

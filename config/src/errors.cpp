@@ -4,11 +4,15 @@
 
 namespace flexctl::config::detail {
 
+void fail_at(const Source& source, int line, const std::string& message) {
+  throw ConfigError(message + " (" + source.at(line) + ")");
+}
+
 YamlNode parse_document(std::string_view text, const Source& source) {
   try {
     return parse_yaml(text, source);
   } catch (const YamlError& e) {
-    // what() already ends in the location, as the config layer's own located messages do.
+    // what() already ends in the location, in the shape fail_at writes.
     throw ConfigError(e.what());
   }
 }

@@ -11,6 +11,9 @@
 
 namespace flexctl::config::detail {
 
+/// @throws ConfigError `message (source:line)`, or `message (source)` for a source without lines.
+[[noreturn]] void fail_at(const Source& source, int line, const std::string& message);
+
 /// parse_yaml, for the config layer. @throws ConfigError with the text of the YamlError.
 [[nodiscard]] YamlNode parse_document(std::string_view text, const Source& source);
 

@@ -328,6 +328,17 @@ std::vector<std::string> children_of(std::string_view path) {
   return out;
 }
 
+std::string join_path(std::string_view parent, std::string_view child) {
+  if (parent.empty()) return std::string(child);
+  return std::string(parent) + "." + std::string(child);
+}
+
+std::string list_of(const std::vector<std::string>& names) {
+  std::string out;
+  for (const std::string& n : names) out += (out.empty() ? "" : ", ") + n;
+  return out;
+}
+
 std::string format_real(double v) {
   char buf[64];
   const auto r = std::to_chars(buf, buf + sizeof buf, v);

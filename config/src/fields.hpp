@@ -109,6 +109,10 @@ using SiteField = Field<hal::PztSite>;
 [[nodiscard]] bool is_section(std::string_view path);
 /// Key names valid directly below section `path` (leaves and sub-sections), in table order.
 [[nodiscard]] std::vector<std::string> children_of(std::string_view path);
+/// `parent.child`, or `child` at the top level.
+[[nodiscard]] std::string join_path(std::string_view parent, std::string_view child);
+/// Names joined for messages: "a, b, c".
+[[nodiscard]] std::string list_of(const std::vector<std::string>& names);
 
 /// What a key accepts, for messages and comments: "a finite number > 0 [m]".
 template <class Root>
