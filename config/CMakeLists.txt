@@ -51,10 +51,12 @@ add_library(flexctl_config
   src/config.cpp
   src/errors.cpp
   src/to_yaml.cpp
+  src/validate.cpp
   src/fields.cpp
   src/preset_lookup.cpp
   src/yaml_tree.cpp
   src/model_file.cpp
+  src/origins.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/generated/presets.cpp
 )
 add_library(flexctl::config ALIAS flexctl_config)
