@@ -48,15 +48,19 @@ file(CONFIGURE OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/generated/presets.cpp
   CONTENT "@FLEXCTL_PRESET_SOURCE@" @ONLY)
 
 add_library(flexctl_config
-  src/config.cpp
+  src/assign.cpp
+  src/builder.cpp
   src/errors.cpp
-  src/to_yaml.cpp
-  src/validate.cpp
   src/fields.cpp
-  src/preset_lookup.cpp
-  src/yaml_tree.cpp
+  src/load.cpp
   src/model_file.cpp
   src/origins.cpp
+  src/preset_lookup.cpp
+  src/scalars.cpp
+  src/suggestions.cpp
+  src/to_yaml.cpp
+  src/validate.cpp
+  src/yaml_tree.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/generated/presets.cpp
 )
 add_library(flexctl::config ALIAS flexctl_config)

@@ -302,6 +302,21 @@ const ConfigField* find_field(std::string_view path) {
   return nullptr;
 }
 
+const SiteField* find_site_field(std::string_view name) {
+  for (const SiteField& s : kSiteFields) {
+    if (s.path == name) return &s;
+  }
+  return nullptr;
+}
+
+std::string site_key_list() {
+  std::string out;
+  for (const SiteField& s : kSiteFields) {
+    out += (out.empty() ? "" : ", ") + std::string(s.path);
+  }
+  return out;
+}
+
 bool is_section(std::string_view path) {
   if (path.empty()) return true;
   for (const ConfigField& f : kConfigFields) {
@@ -413,13 +428,8 @@ std::string expected(const Field<Root>& field) {
           },
           [&](const EnumRef<Root>&) -> std::string { return "one of " + range; },
           [&](const SiteListRef<Root>& r) -> std::string {
-            std::string keys;
-            for (const SiteField& s : kSiteFields) {
-              keys += keys.empty() ? "" : ", ";
-              keys += s.path;
-            }
-            return "a sequence of at most " + std::to_string(r.max_items) + " mappings {" + keys +
-                   "}";
+            return "a sequence of at most " + std::to_string(r.max_items) + " mappings {" +
+                   site_key_list() + "}";
           },
       },
       field.ref);

@@ -105,6 +105,10 @@ using SiteField = Field<hal::PztSite>;
 
 /// The key `path`, or nullptr.
 [[nodiscard]] const ConfigField* find_field(std::string_view path);
+/// The key `name` of a PZT site, or nullptr.
+[[nodiscard]] const SiteField* find_site_field(std::string_view name);
+/// A site's keys for messages: "start_m, length_m, ...".
+[[nodiscard]] std::string site_key_list();
 /// True if `path` names a section (a proper prefix of some key path, or "" for the root).
 [[nodiscard]] bool is_section(std::string_view path);
 /// Key names valid directly below section `path` (leaves and sub-sections), in table order.
