@@ -57,6 +57,7 @@ add_library(flexctl_config
   src/origins.cpp
   src/preset_lookup.cpp
   src/scalars.cpp
+  src/setpoint.cpp
   src/suggestions.cpp
   src/to_yaml.cpp
   src/validate.cpp

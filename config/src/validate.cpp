@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "fields.hpp"
+#include "flexctl/config/setpoint.hpp"
 
 namespace flexctl::config::detail {
 namespace {
@@ -61,7 +62,8 @@ class Validator {
                ") must be < controller.constraints.theta_max_deg (" + num(k.theta_max_deg) + ")");
     }
     const double sp = c_.motion.setpoint_deg;
-    if (k.enabled && (sp < k.theta_min_deg || sp > k.theta_max_deg)) {
+    const SetpointCheck setpoint = check_setpoint(c_, sp);
+    if (setpoint.outside_constraints) {
       fail({"motion.setpoint_deg", "controller.constraints.theta_min_deg",
             "controller.constraints.theta_max_deg", "controller.constraints.enabled"},
            "motion.setpoint_deg (" + num(sp) +
@@ -70,7 +72,7 @@ class Validator {
                ") while controller.constraints.enabled is true");
     }
     const double theta_limit = c_.supervisor.theta_limit_deg;
-    if (!(std::abs(sp) < theta_limit)) {
+    if (setpoint.beyond_theta_limit) {
       fail({"motion.setpoint_deg", "supervisor.theta_limit_deg"},
            "|motion.setpoint_deg| (" + num(std::abs(sp)) +
                ") must be < supervisor.theta_limit_deg (" + num(theta_limit) + ")");
