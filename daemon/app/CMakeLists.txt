@@ -8,7 +8,13 @@ add_library(flexctl_app
   src/analyze.cpp
   src/identify.cpp
   src/systemd.cpp
+  src/rig.cpp
+  src/run_slot.cpp
+  src/control_socket.cpp
+  src/service_protocol.cpp
+  src/service_status.cpp
   src/service.cpp
+  src/client.cpp
   src/cmd_analyze.cpp
   src/cmd_simulate.cpp
   src/cmd_model.cpp

@@ -2,10 +2,15 @@ configure_file(src/version.hpp.in ${CMAKE_CURRENT_BINARY_DIR}/generated/flexctl/
 
 add_library(flexctl_runtime
   src/rt.cpp
+  src/signals.cpp
+  src/fault.cpp
   src/supervisor.cpp
+  src/scheme_law.cpp
+  src/history.cpp
   src/cycle.cpp
   src/telemetry.cpp
   src/fault_report.cpp
+  src/latency.cpp
   src/loop.cpp
 )
 add_library(flexctl::runtime ALIAS flexctl_runtime)

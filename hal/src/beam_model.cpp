@@ -5,13 +5,15 @@
 #include <algorithm>
 #include <cmath>
 #include <numbers>
-#include <sstream>
 #include <stdexcept>
 #include <string>
 
 #include "flexctl/hal/mode_shapes.hpp"
+#include "text.hpp"
 
 namespace flexctl::hal {
+
+using detail::num;
 
 namespace {
 
@@ -23,13 +25,6 @@ constexpr int kPointsPerPanel = 24;
 // Patches are short (a fraction of a mode wavelength); panels scale with their length.
 constexpr int kMinPatchPanels = 2;
 constexpr int kMaxModes = 10;
-
-std::string num(double v) {
-  std::ostringstream os;
-  os.precision(10);
-  os << v;
-  return os.str();
-}
 
 [[noreturn]] void fail(const std::string& key, double value, const std::string& expected) {
   throw std::invalid_argument(key + " (" + num(value) + ") " + expected);

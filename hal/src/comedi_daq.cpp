@@ -15,7 +15,11 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "text.hpp"
+
 namespace flexctl::hal {
+
+using detail::num;
 
 std::string_view to_string(CalibrationSource s) noexcept {
   switch (s) {
@@ -39,13 +43,6 @@ constexpr std::size_t kTheta = 0;
 constexpr std::size_t kStrain = 1;
 constexpr std::size_t kMotor = 2;
 constexpr std::size_t kPzt = 3;
-
-std::string num(double v) {
-  std::ostringstream os;
-  os.precision(10);
-  os << v;
-  return os.str();
-}
 
 std::string comedi_error() { return comedi_strerror(comedi_errno()); }
 

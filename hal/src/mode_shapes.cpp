@@ -3,11 +3,14 @@
 #include <cmath>
 #include <limits>
 #include <numbers>
-#include <sstream>
 #include <stdexcept>
 #include <string>
 
+#include "text.hpp"
+
 namespace flexctl::hal {
+
+using detail::num;
 
 namespace {
 
@@ -15,13 +18,6 @@ namespace {
 double frequency_function(double x) noexcept { return std::cos(x) + 1.0 / std::cosh(x); }
 double frequency_function_slope(double x) noexcept {
   return -std::sin(x) - std::tanh(x) / std::cosh(x);
-}
-
-std::string num(double v) {
-  std::ostringstream os;
-  os.precision(10);
-  os << v;
-  return os.str();
 }
 
 }  // namespace

@@ -7,20 +7,16 @@
 #include <limits>
 #include <numbers>
 #include <random>
-#include <sstream>
 #include <stdexcept>
 #include <string>
 
+#include "text.hpp"
+
 namespace flexctl::hal {
 
-namespace {
+using detail::num;
 
-std::string num(double v) {
-  std::ostringstream os;
-  os.precision(10);
-  os << v;
-  return os.str();
-}
+namespace {
 
 void check_channel(const std::string& key, const AnalogChannel& c) {
   if (!std::isfinite(c.min_v) || !std::isfinite(c.max_v) || !(c.min_v < c.max_v)) {

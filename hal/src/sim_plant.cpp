@@ -5,20 +5,16 @@
 #include <algorithm>
 #include <cmath>
 #include <complex>
-#include <sstream>
 #include <stdexcept>
 #include <string>
 
+#include "text.hpp"
+
 namespace flexctl::hal {
 
-namespace {
+using detail::num;
 
-std::string num(double v) {
-  std::ostringstream os;
-  os.precision(10);
-  os << v;
-  return os.str();
-}
+namespace {
 
 // Gear mesh deflection beyond the dead band [-half_gap, half_gap].
 double dead_zone(double delta, double half_gap) noexcept {

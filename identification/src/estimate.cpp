@@ -7,7 +7,11 @@
 #include <string>
 #include <utility>
 
+#include "flexctl/mpc/text.hpp"
+
 namespace flexctl::identification {
+
+using text::num;
 namespace {
 
 /// A window whose detrended spread is below this fraction of the CV's range over the recording
@@ -31,13 +35,6 @@ constexpr double kSettlingNoiseFactor = 3.0;
 constexpr double kDataNoiseFactor = 5.0;
 /// A pair counts as settled when its response settles before this fraction of the FIR length.
 constexpr double kSettledFraction = 0.9;
-
-std::string num(double v) {
-  std::ostringstream os;
-  os.precision(6);
-  os << v;
-  return os.str();
-}
 
 [[noreturn]] void fail(const std::string& what) { throw EstimationError(what); }
 

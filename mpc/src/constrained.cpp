@@ -7,7 +7,7 @@
 #include <string>
 #include <utility>
 
-#include "text.hpp"
+#include "flexctl/mpc/text.hpp"
 
 namespace flexctl::mpc {
 
@@ -15,7 +15,7 @@ namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
-using detail::num;
+using text::num;
 
 std::size_t at(int i) { return static_cast<std::size_t>(i); }
 

@@ -20,7 +20,7 @@
 #include <stdexcept>
 #include <string>
 
-#include "text.hpp"
+#include "flexctl/mpc/text.hpp"
 
 namespace flexctl::mpc {
 namespace {
@@ -42,7 +42,7 @@ constexpr double kMaxTolerance = 1e-3;
 // At a few rotations per sample that is one forced cold start every few thousand seconds.
 constexpr std::int64_t kRotationsBeforeRefresh = 1'000'000;
 
-using detail::num;
+using text::num;
 
 std::string idx(Eigen::Index i) { return std::to_string(i); }
 

@@ -10,6 +10,7 @@
 
 #include "flexctl/mpc/constrained.hpp"
 #include "flexctl/mpc/dmc.hpp"
+#include "flexctl/mpc/units.hpp"
 
 namespace flexctl::mpc {
 
@@ -170,8 +171,6 @@ double sum_squares(const StepModel& m, int P) {
   return s;
 }
 
-constexpr double kDegToRad = std::numbers::pi / 180.0;
-
 /// The limits of one controller seeing plant CVs `cvs` and MVs `mvs` (controller.constraints.*
 /// and the actuators' reach).
 DmcLimits controller_limits(const ConstraintParams& c, const RigLimits& rig,
@@ -186,8 +185,8 @@ DmcLimits controller_limits(const ConstraintParams& c, const RigLimits& rig,
   for (const int cv : cvs) {
     if (cv == kTheta) {
       // A potentiometer wired the other way round (k_theta < 0) swaps the sides in V_theta.
-      const double a = rig.theta_gain_v_per_rad * c.theta_min_deg * kDegToRad;
-      const double b = rig.theta_gain_v_per_rad * c.theta_max_deg * kDegToRad;
+      const double a = v_theta_of(c.theta_min_deg, rig.theta_gain_v_per_rad);
+      const double b = v_theta_of(c.theta_max_deg, rig.theta_gain_v_per_rad);
       limits.cvs.push_back(CvLimits{.min = std::min(a, b), .max = std::max(a, b)});
     } else {
       limits.cvs.push_back(CvLimits{.min = -c.vibration_limit_v, .max = c.vibration_limit_v});

@@ -13,6 +13,7 @@
 
 #include "flexctl/hal/daq.hpp"
 #include "flexctl/mpc/scheme.hpp"
+#include "flexctl/runtime/scheme_law.hpp"
 
 namespace flexctl::runtime::test {
 
@@ -152,7 +153,8 @@ struct SchemeScript {
 };
 
 /// u_m = kp (theta_sp - y0), u_p = -kv y1: enough to drive the scripted DAQ and never zero
-/// while the setpoint is away from the measurement.
+/// while the setpoint is away from the measurement. It converts to its own SchemeLaw, so a test
+/// hands it to a cycle or a loop as the law.
 class ProportionalScheme final : public mpc::Scheme {
  public:
   explicit ProportionalScheme(double theta_sp_v = 0.5, double kp = 40.0, double kv = 10.0,
@@ -186,6 +188,9 @@ class ProportionalScheme final : public mpc::Scheme {
   [[nodiscard]] mpc::SchemeKind kind() const noexcept override { return mpc::SchemeKind::kMP; }
   [[nodiscard]] double hessian_condition() const noexcept override { return 1.0; }
 
+  // NOLINTNEXTLINE(google-explicit-constructor): the double stands in for the law it drives.
+  operator runtime::CycleLaw&() noexcept { return law_; }
+
   [[nodiscard]] std::uint64_t resets() const noexcept { return resets_; }
   [[nodiscard]] std::uint64_t updates() const noexcept { return updates_; }
   [[nodiscard]] std::uint64_t commits() const noexcept { return commits_; }
@@ -204,6 +209,7 @@ class ProportionalScheme final : public mpc::Scheme {
   mpc::Vec2 reset_y_{};
   mpc::Vec2 reset_u_{};
   mpc::Vec2 last_commit_{};
+  runtime::SchemeLaw law_{*this};
 };
 
 /// The DAQ-side outputs after the last write: both 0 V?

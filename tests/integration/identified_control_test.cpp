@@ -36,7 +36,6 @@ TEST(IdentifiedControl, MpOnTheIdentifiedModelKeepsMostOfTheVibrationReduction) 
   runtime::RunOptions ro;
   ro.mode = runtime::LoopMode::kStepped;
   ro.sensors = runtime::sensor_context(cfg);
-  ro.sim = &sim;
   ro.handle_signals = false;
   app::IdentificationRun run(cfg, sim, ro);
   run.start();

@@ -14,15 +14,15 @@
 #include "flexctl/app/identify.hpp"
 #include "flexctl/app/json.hpp"
 #include "flexctl/app/plots.hpp"
+#include "flexctl/app/rig.hpp"
 #include "flexctl/app/setup.hpp"
 #include "flexctl/hal/sim_daq.hpp"
+#include "flexctl/mpc/units.hpp"
 #include "flexctl/runtime/fault_report.hpp"
 
 namespace flexctl::app {
 
 namespace {
-
-constexpr double kRadToDeg = 180.0 / std::numbers::pi;
 
 void print_progress(const IdentificationRun& run, const runtime::LiveStatus& s, double k_theta) {
   const double total_s = run.plan().duration_s();
@@ -30,7 +30,7 @@ void print_progress(const IdentificationRun& run, const runtime::LiveStatus& s, 
   std::fprintf(stderr,
                "\r\033[Kidentify t %7.1f / %.0f s  %-18s theta %6.2f deg  v_m %6.2f V  v_p %6.1f V",
                s.t_s, total_s, describe_sample(run.plan(), sample).c_str(),
-               s.y[0] / k_theta * kRadToDeg, s.u_applied[0], s.u_applied[1]);
+               mpc::theta_deg_of(s.y[0], k_theta), s.u_applied[0], s.u_applied[1]);
 }
 
 void write_pair_json(JsonWriter& j, const identification::PairReport& p) {
@@ -126,13 +126,11 @@ int cmd_identify(const config::Config& cfg, const IdentifyOptions& opt) {
   // Only the simulated rig can run ahead of the clock; hardware is always played in real time.
   const bool real_time = !sim || opt.real_time;
   const hal::BeamModel plant(cfg.plant);
-  std::unique_ptr<hal::Daq> daq = make_daq(cfg, plant, real_time);
-
-  runtime::RunOptions ro;
-  ro.mode = real_time ? runtime::LoopMode::kRealTime : runtime::LoopMode::kStepped;
-  ro.sensors = runtime::sensor_context(cfg);
-  ro.sim = dynamic_cast<const hal::SimDaq*>(daq.get());
-  IdentificationRun run(cfg, *daq, ro);
+  const Rig rig = open_rig(cfg, plant, real_time);
+  const runtime::RunOptions ro =
+      run_options(cfg, rig, real_time ? runtime::LoopMode::kRealTime : runtime::LoopMode::kStepped,
+                  "flexctl identify (" + cfg.daq.backend + ")", false);
+  IdentificationRun run(cfg, *rig.daq, ro);
   spdlog::info(
       "identify on {}{}: {} samples ({:.0f} s of test), {} repeats per MV, v_m {:g} V, "
       "v_p {:g} V, travel limit {:g} deg",

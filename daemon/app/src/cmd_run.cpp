@@ -16,48 +16,18 @@
 #include "flexctl/app/commands.hpp"
 #include "flexctl/app/json.hpp"
 #include "flexctl/app/metrics.hpp"
+#include "flexctl/app/rig.hpp"
 #include "flexctl/app/run_json.hpp"
 #include "flexctl/app/setup.hpp"
-#include "flexctl/hal/sim_daq.hpp"
+#include "flexctl/mpc/units.hpp"
 #include "flexctl/runtime/fault_report.hpp"
 #include "flexctl/runtime/loop.hpp"
+#include "flexctl/runtime/scheme_law.hpp"
 #include "flexctl/runtime/supervisor.hpp"
 
 namespace flexctl::app {
 
 namespace {
-
-/// The truth columns of a sim run's telemetry (theta_deg, tip_mm at Ts, applied voltages),
-/// read back for the Table 4 metrics. Rows with NaN truth (hardware) give an empty trace.
-TruthTrace read_truth(const std::filesystem::path& csv, double ts) {
-  TruthTrace tr;
-  tr.dt_s = ts;
-  std::ifstream f(csv);
-  std::string line;
-  std::vector<std::string> header;
-  while (std::getline(f, line)) {
-    if (line.empty() || line[0] == '#') continue;
-    std::vector<std::string> cells;
-    std::stringstream ss(line);
-    std::string cell;
-    while (std::getline(ss, cell, ',')) cells.push_back(cell);
-    if (header.empty()) {
-      header = cells;
-      continue;
-    }
-    auto col = [&](const char* name) {
-      for (std::size_t i = 0; i < header.size() && i < cells.size(); ++i) {
-        if (header[i] == name) return std::strtod(cells[i].c_str(), nullptr);
-      }
-      return std::numeric_limits<double>::quiet_NaN();
-    };
-    const double theta = col("theta_deg");
-    const double tip = col("tip_mm");
-    if (!std::isfinite(theta) || !std::isfinite(tip)) return {};
-    tr.push(col("t_s"), theta, tip, col("v_m_v"), col("v_p_v"));
-  }
-  return tr;
-}
 
 void print_status_line(const runtime::LiveStatus& s, double duration_s, double k_theta_v_per_rad) {
   std::fprintf(stderr,
@@ -66,8 +36,8 @@ void print_status_line(const runtime::LiveStatus& s, double duration_s, double k
                s.t_s,
                duration_s > 0 ? (" / " + std::to_string(static_cast<int>(duration_s))).c_str() : "",
                std::string(to_string(s.state)).c_str(),
-               s.y[0] / k_theta_v_per_rad * 180.0 / std::numbers::pi, s.u_applied[0],
-               s.u_applied[1], static_cast<unsigned long long>(s.overruns), s.wake_late_max_us);
+               mpc::theta_deg_of(s.y[0], k_theta_v_per_rad), s.u_applied[0], s.u_applied[1],
+               static_cast<unsigned long long>(s.overruns), s.wake_late_max_us);
 }
 
 }  // namespace
@@ -82,7 +52,8 @@ int cmd_run(const config::Config& cfg, const RunCommandOptions& opt) {
   // Before anything touches the DAQ: an unstable tuning is refused (exit 2) unless forced.
   check_stability(cfg, plant, kind, models, opt.force);
   std::unique_ptr<mpc::Scheme> scheme = build_scheme(cfg, kind, models);
-  std::unique_ptr<hal::Daq> daq = make_daq(cfg, plant, true);
+  runtime::SchemeLaw law(*scheme);
+  Rig rig = open_rig(cfg, plant, true);
 
   std::filesystem::path out = opt.out_dir;
   bool temporary = false;
@@ -94,17 +65,21 @@ int cmd_run(const config::Config& cfg, const RunCommandOptions& opt) {
   }
   std::filesystem::create_directories(out);
 
-  runtime::RunOptions ro;
-  ro.mode = runtime::LoopMode::kRealTime;
+  runtime::RunOptions ro = run_options(
+      cfg, rig, runtime::LoopMode::kRealTime,
+      "flexctl run " + std::string(mpc::to_string(kind)) + " (" + cfg.daq.backend + ", real time)",
+      true);
   ro.duration_s = opt.duration_s;
-  ro.sensors = runtime::sensor_context(cfg);
-  ro.sim = dynamic_cast<const hal::SimDaq*>(daq.get());
-  ro.telemetry.title =
-      "flexctl run " + std::string(mpc::to_string(kind)) + " (" + cfg.daq.backend + ", real time)";
-  ro.telemetry.theta_is_truth = ro.sim != nullptr;
-  ro.telemetry.config_summary = "preset " + cfg.preset + ", rig " + cfg.rig_name + ", setpoint " +
-                                std::to_string(cfg.motion.setpoint_deg) + " deg";
-  runtime::RtLoop loop(*daq, *scheme, cfg.loop, cfg.supervisor, cfg.telemetry, out, ro);
+  // The Table 4 metrics of the run, from its records as the telemetry writer takes them.
+  std::optional<MetricsAccumulator> metrics_sink;
+  if (rig.truth) {
+    // Until stopped: room for a minute up front; the tip store grows past it.
+    const double expected_s = opt.duration_s > 0 ? opt.duration_s : 60.0;
+    const auto expected = static_cast<std::size_t>(std::llround(expected_s / ts)) + 2;
+    metrics_sink.emplace(ts, cfg.motion.setpoint_deg, expected);
+    ro.records = &*metrics_sink;
+  }
+  runtime::RtLoop loop(*rig.daq, law, cfg.loop, cfg.supervisor, cfg.telemetry, out, ro);
   loop.arm();
   loop.start();
   spdlog::info(
@@ -141,31 +116,12 @@ int cmd_run(const config::Config& cfg, const RunCommandOptions& opt) {
   }
 
   std::optional<RunMetrics> metrics;
-  if (ro.sim != nullptr) {
-    const TruthTrace tr = read_truth(loop.telemetry_path(), ts);
-    if (!tr.t_s.empty()) metrics = compute_metrics(tr, cfg.motion.setpoint_deg);
-  }
+  if (metrics_sink && loop.stats().cycles > 0) metrics = metrics_sink->finish();
   if (opt.json) {
     JsonWriter j;
     j.begin_object().key("runs").begin_array().begin_object();
     j.key("scheme").value(mpc::to_string(kind)).key("backend").value(cfg.daq.backend);
-    if (metrics) {
-      auto opt_value = [&](const char* k, const std::optional<double>& v) {
-        j.key(k);
-        if (v) {
-          j.value(*v);
-        } else {
-          j.null();
-        }
-      };
-      j.key("tip_max_14_15_mm").value(metrics->tip_max_14_15_mm);
-      opt_value("tip_max_after_rotation_mm", metrics->tip_max_after_rotation_mm);
-      opt_value("damping_ratio_pct", metrics->damping_ratio_pct);
-      j.key("theta_final_deg").value(metrics->theta_final_deg);
-      opt_value("rotation_time_s", metrics->rotation_time_s);
-      j.key("motor_v_peak").value(metrics->motor_v_peak);
-      j.key("pzt_v_peak").value(metrics->pzt_v_peak);
-    }
+    if (metrics) write_metrics_json(j, *metrics);
     j.end_object().end_array();
     write_loop_json(j, stats);
     if (!temporary) j.key("telemetry").value(loop.telemetry_path().string());
@@ -195,8 +151,8 @@ int cmd_run(const config::Config& cfg, const RunCommandOptions& opt) {
 
 int cmd_safe_outputs(const config::Config& cfg) {
   const hal::BeamModel plant(cfg.plant);
-  std::unique_ptr<hal::Daq> daq = make_daq(cfg, plant, false);
-  const hal::IoStatus s = daq->make_safe();
+  const Rig rig = open_rig(cfg, plant, false);
+  const hal::IoStatus s = rig.daq->make_safe();
   if (s != hal::IoStatus::kOk) {
     spdlog::error("writing 0 V failed: {}", hal::to_string(s));
     return kExitFault;

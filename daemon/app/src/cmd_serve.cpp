@@ -8,6 +8,7 @@
 #include <string>
 #include <thread>
 
+#include "flexctl/app/client.hpp"
 #include "flexctl/app/commands.hpp"
 #include "flexctl/app/service.hpp"
 #include "flexctl/app/systemd.hpp"

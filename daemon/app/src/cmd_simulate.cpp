@@ -15,6 +15,7 @@
 #include "flexctl/app/commands.hpp"
 #include "flexctl/app/json.hpp"
 #include "flexctl/app/plots.hpp"
+#include "flexctl/app/run_json.hpp"
 #include "flexctl/app/setup.hpp"
 #include "flexctl/app/simulate.hpp"
 #include "flexctl/hal/beam_model.hpp"
@@ -61,25 +62,8 @@ void write_json(const std::vector<SimulationResult>& results) {
   JsonWriter j;
   j.begin_object().key("runs").begin_array();
   for (const SimulationResult& r : results) {
-    const RunMetrics& m = r.metrics;
-    auto opt = [&](const char* key, const std::optional<double>& v) {
-      j.key(key);
-      if (v) {
-        j.value(*v);
-      } else {
-        j.null();
-      }
-    };
-    j.begin_object()
-        .key("scheme")
-        .value(mpc::to_string(r.scheme))
-        .key("tip_max_14_15_mm")
-        .value(m.tip_max_14_15_mm);
-    opt("tip_max_after_rotation_mm", m.tip_max_after_rotation_mm);
-    opt("damping_ratio_pct", m.damping_ratio_pct);
-    j.key("theta_final_deg").value(m.theta_final_deg);
-    opt("rotation_time_s", m.rotation_time_s);
-    j.key("motor_v_peak").value(m.motor_v_peak).key("pzt_v_peak").value(m.pzt_v_peak);
+    j.begin_object().key("scheme").value(mpc::to_string(r.scheme));
+    write_metrics_json(j, r.metrics);
     j.key("qp_status_counts").begin_object();
     for (int s = 0; s < mpc::kDmcStatusCount; ++s) {
       j.key(mpc::to_string(static_cast<mpc::DmcStatus>(s)))

@@ -9,20 +9,12 @@
 #include <stdexcept>
 
 #include "flexctl/app/setup.hpp"
+#include "flexctl/mpc/units.hpp"
 #include "flexctl/version.hpp"
 
 namespace flexctl::app {
 
 namespace {
-
-constexpr double kRadToDeg = 180.0 / std::numbers::pi;
-
-/// ADC step of an input channel [V]: its range over 2^bits codes; 0 when the sim passes values
-/// through (`daq.ideal`), where there are no codes to toggle between.
-double adc_step_v(const config::Config& cfg, const hal::AnalogChannel& ch) {
-  if (cfg.daq.ideal && cfg.daq.backend == "sim") return 0.0;
-  return (ch.max_v - ch.min_v) / std::ldexp(1.0, cfg.daq.resolution_bits);
-}
 
 const char* kCvName[2] = {"V_theta", "vibration"};
 const char* kMvName[2] = {"v_m", "v_p"};
@@ -38,7 +30,7 @@ identification::PlanParams plan_params(const config::Config& cfg) {
   p.hold_s = c.hold_s;
   p.rest_s = c.rest_s;
   p.repeats = c.repeats;
-  p.travel_limit_rad = c.travel_limit_deg / kRadToDeg;
+  p.travel_limit_rad = c.travel_limit_deg / mpc::kRadToDeg;
   p.prbs = c.prbs;
   p.motor_limit_v = cfg.amplifiers.motor.limit_v;
   p.pzt_limit_v = cfg.amplifiers.pzt.limit_v;
@@ -56,7 +48,8 @@ identification::EstimateOptions estimate_options(const config::Config& cfg,
         cfg.controller.model_length_s, o.model_length, cfg.identification.hold_s,
         plan.hold_samples()));
   }
-  o.adc_step_v = {adc_step_v(cfg, cfg.daq.theta_in), adc_step_v(cfg, cfg.daq.strain_in)};
+  o.adc_step_v = {hal::code_step_v(cfg.daq, cfg.daq.theta_in),
+                  hal::code_step_v(cfg.daq, cfg.daq.strain_in)};
   return o;
 }
 
@@ -82,13 +75,20 @@ void PlanLaw::reset(const mpc::Vec2& /*y*/, const mpc::Vec2& /*u_held*/) noexcep
   record_ = false;
 }
 
-mpc::DmcStatus PlanLaw::update(const mpc::Vec2& y, mpc::Vec2& u) noexcept {
+namespace {
+// LawOutcome::status of the plan law: playing a sample of the plan, or past its end (0 V).
+constexpr std::uint8_t kPlaying = 0;
+constexpr std::uint8_t kPlanDone = 1;
+constexpr std::array<std::string_view, 2> kPlanStatusNames = {"plan", "plan_done"};
+}  // namespace
+
+runtime::LawOutcome PlanLaw::update(const mpc::Vec2& y, mpc::Vec2& u) noexcept {
   y_ = y;
   identification::PlanOutputs out;
   const identification::PlayerStatus s = player_.step(y[0] / k_theta_, out);
   record_ = s == identification::PlayerStatus::kRunning;
   u = {out.v_m_v, out.v_p_v};
-  return mpc::DmcStatus::kUnconstrained;
+  return {.status = record_ ? kPlaying : kPlanDone, .fault = abort_fault()};
 }
 
 void PlanLaw::commit(const mpc::Vec2& u_applied) noexcept {
@@ -98,14 +98,18 @@ void PlanLaw::commit(const mpc::Vec2& u_applied) noexcept {
   record_ = false;
 }
 
-runtime::FaultInfo PlanLaw::fault() const noexcept {
+std::span<const std::string_view> PlanLaw::status_names() const noexcept {
+  return kPlanStatusNames;
+}
+
+runtime::FaultInfo PlanLaw::abort_fault() const noexcept {
   using identification::AbortReason;
   switch (player_.abort_reason()) {
     case AbortReason::kTravelLimit:
       return {.fault = runtime::Fault::kTravelLimit,
               .channel = runtime::InputChannel::kTheta,
-              .value = player_.abort_theta_rad() * kRadToDeg,
-              .limit = plan_->params().travel_limit_rad * kRadToDeg};
+              .value = player_.abort_theta_rad() * mpc::kRadToDeg,
+              .limit = plan_->params().travel_limit_rad * mpc::kRadToDeg};
     case AbortReason::kNonFiniteAngle:
       return {.fault = runtime::Fault::kNonFiniteInput,
               .channel = runtime::InputChannel::kTheta,

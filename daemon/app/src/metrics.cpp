@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <new>
 #include <numbers>
 #include <stdexcept>
 #include <string>
@@ -174,9 +175,21 @@ void MetricsAccumulator::push(double t_s, double theta_deg, double tip_mm, doubl
   pzt_peak_ = std::max(pzt_peak_, std::abs(v_p_v));
 }
 
+void MetricsAccumulator::push(const runtime::CycleRecord& rec) noexcept {
+  if (out_of_memory_ || !std::isfinite(rec.truth.theta_deg) || !std::isfinite(rec.truth.tip_mm)) {
+    return;
+  }
+  try {
+    push(rec.t_s, rec.truth.theta_deg, rec.truth.tip_mm, rec.u_applied[0], rec.u_applied[1]);
+  } catch (const std::bad_alloc&) {
+    out_of_memory_ = true;
+  }
+}
+
 RunMetrics MetricsAccumulator::finish() {
   if (finished_) throw std::logic_error("metrics: finish() called twice");
   finished_ = true;
+  if (out_of_memory_) throw std::bad_alloc();
   RunMetrics m;
   const std::size_t n = n_;
   if (n == 0) return m;

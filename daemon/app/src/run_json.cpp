@@ -1,5 +1,6 @@
 #include "flexctl/app/run_json.hpp"
 
+#include <optional>
 #include <string_view>
 
 namespace flexctl::app {
@@ -24,6 +25,24 @@ void write_loop_json(JsonWriter& w, const runtime::LoopStats& s) {
   w.key("sched_fifo").value(s.rt.sched_fifo);
   w.key("memory_locked").value(s.rt.memory_locked);
   w.end_object();
+}
+
+void write_metrics_json(JsonWriter& w, const RunMetrics& m) {
+  const auto optional = [&w](std::string_view key, const std::optional<double>& v) {
+    w.key(key);
+    if (v) {
+      w.value(*v);
+    } else {
+      w.null();
+    }
+  };
+  w.key("tip_max_14_15_mm").value(m.tip_max_14_15_mm);
+  optional("tip_max_after_rotation_mm", m.tip_max_after_rotation_mm);
+  optional("damping_ratio_pct", m.damping_ratio_pct);
+  w.key("theta_final_deg").value(m.theta_final_deg);
+  optional("rotation_time_s", m.rotation_time_s);
+  w.key("motor_v_peak").value(m.motor_v_peak);
+  w.key("pzt_v_peak").value(m.pzt_v_peak);
 }
 
 }  // namespace flexctl::app

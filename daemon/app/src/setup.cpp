@@ -3,16 +3,13 @@
 #include <spdlog/fmt/fmt.h>
 #include <spdlog/spdlog.h>
 
-#include "flexctl/config/model_file.hpp"
-#include "flexctl/hal/sim_daq.hpp"
-#if FLEXCTL_HAVE_COMEDI
-#include "flexctl/hal/comedi_daq.hpp"
-#endif
-
 #include <algorithm>
 #include <cmath>
 #include <numbers>
 #include <stdexcept>
+
+#include "flexctl/config/model_file.hpp"
+#include "flexctl/mpc/units.hpp"
 
 namespace flexctl::app {
 
@@ -23,8 +20,7 @@ int model_length_samples(const config::Config& cfg) noexcept {
 }
 
 double theta_setpoint_v(const config::Config& cfg) noexcept {
-  return cfg.plant.potentiometer.gain_v_per_rad * cfg.motion.setpoint_deg * std::numbers::pi /
-         180.0;
+  return mpc::v_theta_of(cfg.motion.setpoint_deg, cfg.plant.potentiometer.gain_v_per_rad);
 }
 
 mpc::PlantStepModels exact_step_models(const hal::BeamModel& model, double ts_s, int length) {
@@ -124,9 +120,7 @@ mpc::ObserverSetup observer_setup(const config::Config& cfg, const mpc::PlantSte
   observer.realizations = realizations;
   if (models.identified)
     observer.realization.relative_threshold = mpc::kIdentifiedRelativeThreshold;
-  const hal::AnalogChannel& pot = cfg.daq.theta_in;
-  observer.adc_lsb_v =
-      cfg.daq.ideal ? 0.0 : (pot.max_v - pot.min_v) / std::ldexp(1.0, cfg.daq.resolution_bits);
+  observer.adc_lsb_v = hal::code_step_v(cfg.daq, cfg.daq.theta_in);
   return observer;
 }
 
@@ -150,31 +144,6 @@ std::unique_ptr<mpc::Scheme> build_scheme(const config::Config& cfg, mpc::Scheme
     spdlog::debug("{}: Hessian condition number {:.3g}", mpc::to_string(kind), cond);
   }
   return scheme;
-}
-
-std::unique_ptr<hal::Daq> make_daq(const config::Config& cfg, const hal::BeamModel& plant,
-                                   bool real_time) {
-  if (cfg.daq.backend == "sim") {
-    auto daq =
-        std::make_unique<hal::SimDaq>(plant, cfg.amplifiers, cfg.daq, cfg.sim, period_s(cfg));
-    daq->set_real_time(real_time);
-    return daq;
-  }
-  if (cfg.daq.backend == "comedi") {
-#if FLEXCTL_HAVE_COMEDI
-    try {
-      return std::make_unique<hal::ComediDaq>(cfg.daq, cfg.amplifiers);
-    } catch (const std::runtime_error& e) {
-      // A missing device, a channel or range the board lacks, a calibration file that does not
-      // fit: the configuration does not match the hardware (exit code 2), never a fallback.
-      throw std::invalid_argument(e.what());
-    }
-#else
-    throw std::invalid_argument(
-        "daq.backend is comedi but this flexctl was built without FLEXCTL_WITH_COMEDI");
-#endif
-  }
-  throw std::invalid_argument("daq.backend '" + cfg.daq.backend + "' is not sim or comedi");
 }
 
 }  // namespace flexctl::app

@@ -8,16 +8,17 @@
 #include <numbers>
 #include <stdexcept>
 
+#include "flexctl/app/rig.hpp"
 #include "flexctl/app/setup.hpp"
 #include "flexctl/hal/sim_daq.hpp"
+#include "flexctl/mpc/units.hpp"
+#include "flexctl/runtime/scheme_law.hpp"
 #include "flexctl/runtime/supervisor.hpp"
 #include "flexctl/runtime/telemetry.hpp"
 
 namespace flexctl::app {
 
-namespace {
-constexpr double kRadToDeg = 180.0 / std::numbers::pi;
-}  // namespace
+namespace {}  // namespace
 
 SimulationResult simulate(const config::Config& cfg, const hal::BeamModel& plant,
                           const mpc::PlantStepModels& models, mpc::SchemeKind kind,
@@ -30,7 +31,9 @@ SimulationResult simulate(const config::Config& cfg, const hal::BeamModel& plant
   }
   const double ts = period_s(cfg);
   std::unique_ptr<mpc::Scheme> scheme = build_scheme(cfg, kind, models, realizations);
+  runtime::SchemeLaw law(*scheme);
   hal::SimDaq daq(plant, cfg.amplifiers, cfg.daq, cfg.sim, ts);
+  const SimTruthProbe truth(daq);
   const auto n_samples = static_cast<std::uint64_t>(std::llround(duration_s / ts));
 
   std::unique_ptr<runtime::TelemetryWriter> telemetry;
@@ -43,15 +46,14 @@ SimulationResult simulate(const config::Config& cfg, const hal::BeamModel& plant
     info.title = "flexctl simulate " + std::string(mpc::to_string(kind)) + " (sim, stepped time)";
     info.period_s = ts;
     info.theta_is_truth = true;
+    info.law_status_names = law.status_names();
     info.config_summary = "preset " + cfg.preset + ", rig " + cfg.rig_name + ", setpoint " +
                           std::to_string(cfg.motion.setpoint_deg) + " deg, substep " +
                           std::to_string(cfg.sim.substep_ms) + " ms";
     telemetry = std::make_unique<runtime::TelemetryWriter>(telemetry_csv, tp, info);
   }
-  runtime::CycleOptions options;
-  options.sim = &daq;
-  options.telemetry = telemetry.get();
-  runtime::ControlCycle cycle(daq, *scheme, cfg.supervisor, cfg.loop.overrun_burst,
+  const runtime::CycleOptions options{.truth = &truth, .sink = telemetry.get()};
+  runtime::ControlCycle cycle(daq, law, cfg.supervisor, cfg.loop.overrun_burst,
                               runtime::sensor_context(cfg), options);
   cycle.request_arm();
 
@@ -65,7 +67,7 @@ SimulationResult simulate(const config::Config& cfg, const hal::BeamModel& plant
   if (keep.samples) r.samples.reserve(static_cast<std::size_t>(n_samples) + 1);
   MetricsAccumulator metrics(r.trace.dt_s, cfg.motion.setpoint_deg, n_truth);
   auto record_truth = [&](double t, double theta_rad, double tip_m, double vm, double vp) {
-    const double theta_deg = theta_rad * kRadToDeg;
+    const double theta_deg = theta_rad * mpc::kRadToDeg;
     const double tip_mm = tip_m * 1e3;
     metrics.push(t, theta_deg, tip_mm, vm, vp);
     if (keep.trace) r.trace.push(t, theta_deg, tip_mm, vm, vp);
@@ -87,8 +89,8 @@ SimulationResult simulate(const config::Config& cfg, const hal::BeamModel& plant
     held = rec.u_applied;
     if (keep.samples) r.samples.push_back(rec);
     if (rec.controlled) {
-      ++r.dmc_status_counts[static_cast<std::size_t>(rec.dmc_status)];
-      r.max_qp_iterations = std::max(r.max_qp_iterations, rec.qp_iterations);
+      ++r.dmc_status_counts[rec.law_status];
+      r.max_qp_iterations = std::max(r.max_qp_iterations, rec.law_iterations);
     }
     if (cycle.faulted()) {
       r.faulted = true;

@@ -3,7 +3,10 @@
 // outputs at rest. Built with the runtime, so an arrow from the runtime to the application shows
 // up as a link error here.
 
+#include <array>
 #include <cstdio>
+#include <span>
+#include <string_view>
 
 #include "flexctl/config/config.hpp"
 #include "flexctl/runtime/law.hpp"
@@ -35,12 +38,16 @@ class RestDaq final : public flexctl::hal::Daq {
 class HoldLaw final : public flexctl::runtime::CycleLaw {
  public:
   void reset(const flexctl::mpc::Vec2&, const flexctl::mpc::Vec2&) noexcept override {}
-  flexctl::mpc::DmcStatus update(const flexctl::mpc::Vec2&,
-                                 flexctl::mpc::Vec2& u) noexcept override {
+  flexctl::runtime::LawOutcome update(const flexctl::mpc::Vec2&,
+                                      flexctl::mpc::Vec2& u) noexcept override {
     u = {0.0, 0.0};
-    return flexctl::mpc::DmcStatus::kUnconstrained;
+    return {};
   }
   void commit(const flexctl::mpc::Vec2&) noexcept override {}
+  std::span<const std::string_view> status_names() const noexcept override { return kNames; }
+
+ private:
+  static constexpr std::array<std::string_view, 1> kNames = {"hold"};
 };
 
 }  // namespace

@@ -5,13 +5,12 @@
 #include <string>
 
 #include "flexctl/hal/sim_daq.hpp"
+#include "flexctl/mpc/units.hpp"
 #include "flexctl/runtime/telemetry.hpp"
 
 namespace flexctl::runtime {
 
 namespace {
-constexpr double kRadToDeg = 180.0 / std::numbers::pi;
-constexpr double kMetresToMm = 1e3;
 constexpr double kNsToUs = 1e-3;
 
 bool written(hal::IoStatus s) noexcept {
@@ -35,43 +34,6 @@ hal::IoStatus zero_outputs(hal::Daq& daq, mpc::Vec2& applied) noexcept {
   return s;
 }
 }  // namespace
-
-CycleHistory::CycleHistory(int capacity) {
-  if (capacity < 1) {
-    throw std::invalid_argument("supervisor.history_cycles (" + std::to_string(capacity) +
-                                ") must be >= 1");
-  }
-  ring_.resize(static_cast<std::size_t>(capacity));
-}
-
-void CycleHistory::push(const CycleRecord& rec) noexcept {
-  ring_[next_] = rec;
-  next_ = next_ + 1 == ring_.size() ? 0 : next_ + 1;
-  if (size_ < ring_.size()) ++size_;
-}
-
-std::vector<CycleRecord> CycleHistory::snapshot() const {
-  std::vector<CycleRecord> out;
-  out.reserve(size_);
-  const std::size_t cap = ring_.size();
-  std::size_t i = (next_ + cap - size_) % cap;
-  for (std::size_t n = 0; n < size_; ++n) {
-    out.push_back(ring_[i]);
-    i = i + 1 == cap ? 0 : i + 1;
-  }
-  return out;
-}
-
-ControlCycle::ControlCycle(hal::Daq& daq, mpc::Scheme& scheme,
-                           const config::SupervisorParams& supervisor, int overrun_burst,
-                           const SensorContext& sensors, const CycleOptions& options)
-    : daq_(daq),
-      scheme_law_(std::in_place, scheme),
-      law_(&*scheme_law_),
-      supervisor_(supervisor, overrun_burst, sensors),
-      history_(supervisor.history_cycles),
-      options_(options),
-      theta_gain_v_per_rad_(sensors.theta_gain_v_per_rad) {}
 
 ControlCycle::ControlCycle(hal::Daq& daq, CycleLaw& law, const config::SupervisorParams& supervisor,
                            int overrun_burst, const SensorContext& sensors,
@@ -100,12 +62,8 @@ const CycleRecord& ControlCycle::step(const CycleInput& in) noexcept {
 
   r.read_status = daq_.read(in_);
   r.y = {in_.v_theta_v, in_.v_vib_v};
-  r.theta_meas_deg = r.y[0] / theta_gain_v_per_rad_ * kRadToDeg;
-  if (options_.sim != nullptr) {
-    const hal::PlantTruth truth = options_.sim->truth();
-    r.theta_true_deg = truth.theta_rad * kRadToDeg;
-    r.tip_true_mm = truth.tip_m * kMetresToMm;
-  }
+  r.theta_meas_deg = mpc::theta_deg_of(r.y[0], theta_gain_v_per_rad_);
+  if (options_.truth != nullptr) r.truth = options_.truth->sample();
   (void)supervisor_.check_inputs(r.read_status, in_, in.overrun);
 
   if (disarm_requested_) {
@@ -121,13 +79,11 @@ const CycleRecord& ControlCycle::step(const CycleInput& in) noexcept {
 
   if (supervisor_.state() == SupervisorState::kArmed) {
     r.controlled = true;
-    r.dmc_status = law_->update(r.y, r.u_cmd);
-    r.qp_iterations = law_->last_qp_iterations();
-    if (const FaultInfo f = law_->fault(); f.fault != Fault::kNone) {
-      supervisor_.trip(f);  // FAULT below: the law's outputs of this sample are never written
-    } else {
-      (void)supervisor_.check_control(r.dmc_status, r.u_cmd);
-    }
+    const LawOutcome outcome = law_->update(r.y, r.u_cmd);
+    r.law_status = outcome.status;
+    r.law_iterations = outcome.iterations;
+    // A fault here makes the state FAULT below: the law's outputs are never written.
+    (void)supervisor_.check_control(outcome, r.u_cmd);
   }
 
   if (supervisor_.state() == SupervisorState::kFault) {
@@ -161,7 +117,7 @@ void ControlCycle::publish(CycleRecord& r) noexcept {
   r.state = supervisor_.state();
   r.fault = supervisor_.fault();
   history_.push(r);
-  if (options_.telemetry != nullptr) (void)options_.telemetry->try_push(r);
+  if (options_.sink != nullptr) options_.sink->push(r);
 }
 
 hal::IoStatus ControlCycle::make_safe() noexcept { return daq_.make_safe(); }

@@ -7,20 +7,16 @@
 #include <cstring>
 #include <stdexcept>
 
+#include "flexctl/mpc/text.hpp"
 #include "flexctl/runtime/telemetry.hpp"
+#include "flexctl/runtime/telemetry_csv.hpp"
 #include "flexctl/version.hpp"
 
 namespace flexctl::runtime {
 
-namespace {
+using text::num;
 
-std::string num(double v) {
-  char buf[40];
-  std::snprintf(buf, sizeof buf, "%.6g", v);
-  return buf;
-}
-
-}  // namespace
+namespace {}  // namespace
 
 FaultReport make_fault_report(const ControlCycle& cycle, std::string detail) {
   FaultReport r;
@@ -30,6 +26,7 @@ FaultReport make_fault_report(const ControlCycle& cycle, std::string detail) {
   r.state_before = cycle.state_before_fault();
   r.detail = std::move(detail);
   r.cycles = cycle.history().snapshot();
+  r.law_status_names = cycle.law_status_names();
   return r;
 }
 
@@ -119,7 +116,7 @@ std::string format_fault_report(const FaultReport& r, bool theta_is_truth) {
   s += '\n';
   std::array<char, kMaxCsvRowChars> row{};
   for (const CycleRecord& rec : r.cycles) {
-    const std::size_t n = format_csv_row(rec, theta_is_truth, row);
+    const std::size_t n = format_csv_row(rec, theta_is_truth, r.law_status_names, row);
     s.append(row.data(), n);
   }
   return s;

@@ -1,59 +1,18 @@
 #include "flexctl/runtime/loop.hpp"
 
 #include <pthread.h>
-#include <signal.h>
 
 #include <cmath>
 #include <cstdio>
-#include <mutex>
 #include <stdexcept>
 #include <system_error>
 
+#include "flexctl/runtime/signals.hpp"
 #include "spdlog/spdlog.h"
 
 namespace flexctl::runtime {
 
 namespace {
-
-// The only thing the handlers do: one lock-free store (async-signal-safe).
-static_assert(std::atomic<int>::is_always_lock_free);
-std::atomic<int> g_stop_signal{0};
-
-extern "C" void on_stop_signal(int sig) { g_stop_signal.store(sig, std::memory_order_relaxed); }
-
-// Handlers are process-wide; loops that overlap share one installation.
-std::mutex g_signal_mutex;
-int g_signal_users = 0;
-struct sigaction g_old_int {};
-struct sigaction g_old_term {};
-
-void install_stop_signals() {
-  const std::lock_guard lock(g_signal_mutex);
-  if (g_signal_users++ > 0) return;
-  g_stop_signal.store(0, std::memory_order_relaxed);
-  struct sigaction sa {};
-  sa.sa_handler = on_stop_signal;
-  sigemptyset(&sa.sa_mask);
-  sa.sa_flags = SA_RESTART;  // the writer's and the caller's I/O resume after the handler
-  sigaction(SIGINT, &sa, &g_old_int);
-  sigaction(SIGTERM, &sa, &g_old_term);
-}
-
-void uninstall_stop_signals() noexcept {
-  const std::lock_guard lock(g_signal_mutex);
-  if (--g_signal_users > 0) return;
-  sigaction(SIGINT, &g_old_int, nullptr);
-  sigaction(SIGTERM, &g_old_term, nullptr);
-}
-
-void block_stop_signals() noexcept {
-  // Handlers run on a non-real-time thread; the loop only polls the flag they set.
-  sigset_t set;
-  sigemptyset(&set);
-  sigaddset(&set, SIGINT);
-  sigaddset(&set, SIGTERM);
-  pthread_sigmask(SIG_BLOCK, &set, nullptr);
-}
 
 constexpr double kNsToUs = 1e-3;
 constexpr double kNsToS = 1e-9;
@@ -83,7 +42,7 @@ std::uint64_t cycles_for(double duration_s, double period_s) {
 std::unique_ptr<TelemetryWriter> open_telemetry(const std::filesystem::path& out_dir,
                                                 const RunOptions& options,
                                                 const config::TelemetryParams& params,
-                                                double period_s) {
+                                                double period_s, const CycleLaw& law) {
   if (out_dir.empty()) return nullptr;
   std::error_code ec;
   std::filesystem::create_directories(out_dir, ec);
@@ -93,8 +52,10 @@ std::unique_ptr<TelemetryWriter> open_telemetry(const std::filesystem::path& out
   }
   TelemetryInfo info = options.telemetry;
   info.period_s = period_s;
-  if (options.sim != nullptr) info.theta_is_truth = true;
-  return std::make_unique<TelemetryWriter>(out_dir / options.telemetry_file, params, info);
+  info.law_status_names = law.status_names();
+  if (options.truth != nullptr) info.theta_is_truth = true;
+  return std::make_unique<TelemetryWriter>(out_dir / options.telemetry_file, params, info, true,
+                                           options.records);
 }
 
 }  // namespace
@@ -132,67 +93,9 @@ int exit_code(LoopExit e) noexcept {
   return 1;
 }
 
-// ---- LatencyHistogram ------------------------------------------------------------------------
-
-void LatencyHistogram::add(double us) noexcept {
-  if (std::isnan(us)) return;
-  if (us < 0.0) us = 0.0;
-  std::size_t bin;
-  if (us < static_cast<double>(kFineBins)) {
-    bin = static_cast<std::size_t>(us);
-  } else if (us < static_cast<double>(kFineBins) + 100.0 * static_cast<double>(kCoarseBins)) {
-    bin = kFineBins + static_cast<std::size_t>((us - static_cast<double>(kFineBins)) / 100.0);
-  } else {
-    bin = kBins - 1;
-  }
-  ++bins_[bin];
-  ++count_;
-  if (us > max_) max_ = us;
-}
-
-double LatencyHistogram::upper_edge(std::size_t bin) noexcept {
-  if (bin < kFineBins) return static_cast<double>(bin + 1);
-  if (bin < kFineBins + kCoarseBins) {
-    return static_cast<double>(kFineBins) + 100.0 * static_cast<double>(bin - kFineBins + 1);
-  }
-  return std::numeric_limits<double>::infinity();
-}
-
-double LatencyHistogram::percentile(double q) const noexcept {
-  if (count_ == 0) return std::numeric_limits<double>::quiet_NaN();
-  const double rank_d = std::ceil(q * static_cast<double>(count_));
-  const std::uint64_t rank = rank_d < 1.0 ? 1 : static_cast<std::uint64_t>(rank_d);
-  std::uint64_t seen = 0;
-  for (std::size_t b = 0; b < kBins; ++b) {
-    seen += bins_[b];
-    if (seen >= rank) return std::min(upper_edge(b), max_);
-  }
-  return max_;
-}
-
-double LatencyHistogram::max() const noexcept {
-  return count_ == 0 ? std::numeric_limits<double>::quiet_NaN() : max_;
-}
-
-Percentiles LatencyHistogram::summary() const noexcept {
-  return {.p50 = percentile(0.50), .p99 = percentile(0.99), .max = max()};
-}
-
 // ---- RtLoop ----------------------------------------------------------------------------------
 
-RtLoop::RtLoop(hal::Daq& daq, mpc::Scheme& scheme, const config::LoopParams& loop,
-               const config::SupervisorParams& supervisor, const config::TelemetryParams& telemetry,
-               std::filesystem::path out_dir, RunOptions options)
-    : RtLoop(daq, &scheme, nullptr, loop, supervisor, telemetry, std::move(out_dir),
-             std::move(options)) {}
-
 RtLoop::RtLoop(hal::Daq& daq, CycleLaw& law, const config::LoopParams& loop,
-               const config::SupervisorParams& supervisor, const config::TelemetryParams& telemetry,
-               std::filesystem::path out_dir, RunOptions options)
-    : RtLoop(daq, nullptr, &law, loop, supervisor, telemetry, std::move(out_dir),
-             std::move(options)) {}
-
-RtLoop::RtLoop(hal::Daq& daq, mpc::Scheme* scheme, CycleLaw* law, const config::LoopParams& loop,
                const config::SupervisorParams& supervisor, const config::TelemetryParams& telemetry,
                std::filesystem::path out_dir, RunOptions options)
     : daq_(daq),
@@ -203,13 +106,10 @@ RtLoop::RtLoop(hal::Daq& daq, mpc::Scheme* scheme, CycleLaw* law, const config::
       period_s_(static_cast<double>(period_ns_) * kNsToS),
       max_cycles_(options_.cycles > 0 ? options_.cycles
                                       : cycles_for(options_.duration_s, period_s_)),
-      telemetry_(open_telemetry(out_dir_, options_, telemetry, period_s_)),
-      scheme_law_(scheme != nullptr ? std::optional<SchemeLaw>(std::in_place, *scheme)
-                                    : std::nullopt),
+      telemetry_(open_telemetry(out_dir_, options_, telemetry, period_s_, law)),
       cycle_(
-          daq, scheme_law_ ? static_cast<CycleLaw&>(*scheme_law_) : *law, supervisor,
-          loop.overrun_burst, options_.sensors,
-          CycleOptions{.sim = options_.sim, .telemetry = telemetry_.get(), .clock = &rt::now_ns}) {
+          daq, law, supervisor, loop.overrun_burst, options_.sensors,
+          CycleOptions{.truth = options_.truth, .sink = telemetry_.get(), .clock = &rt::now_ns}) {
   finish_setup();
 }
 
@@ -286,7 +186,7 @@ void* RtLoop::thread_entry(void* self) noexcept {
 
 bool RtLoop::stop_requested() const noexcept {
   return stop_.load(std::memory_order_relaxed) ||
-         (options_.handle_signals && g_stop_signal.load(std::memory_order_relaxed) != 0);
+         (options_.handle_signals && stop_signal_received() != 0);
 }
 
 void RtLoop::thread_main() noexcept {
@@ -333,7 +233,7 @@ void RtLoop::publish(const CycleRecord& rec) noexcept {
   s.state = rec.state;
   s.fault = rec.fault;
   s.controlled = rec.controlled;
-  s.dmc_status = rec.dmc_status;
+  s.law_status = rec.law_status;
   s.overruns = overruns_;
   s.telemetry_dropped = telemetry_ ? telemetry_->stats().dropped : 0;
   s.wake_late_max_us = wake_hist_.count() > 0 ? wake_hist_.max() : 0.0;
@@ -420,7 +320,7 @@ LoopExit RtLoop::wait() noexcept {
       fault_report_ = make_fault_report(cycle_, internal_error_);
       if (!out_dir_.empty()) {
         const std::filesystem::path file = out_dir_ / options_.fault_report_file;
-        write_fault_report(*fault_report_, file, options_.sim != nullptr);
+        write_fault_report(*fault_report_, file, options_.truth != nullptr);
         fault_report_path_ = file;
       }
     } catch (const std::exception& e) {

@@ -6,41 +6,12 @@
 #include <stdexcept>
 #include <string>
 
+#include "flexctl/mpc/text.hpp"
+#include "flexctl/mpc/units.hpp"
+
 namespace flexctl::runtime {
 
-std::string_view to_string(Fault f) noexcept {
-  switch (f) {
-    case Fault::kNone:
-      return "none";
-    case Fault::kSensorRail:
-      return "sensor_rail";
-    case Fault::kSensorStuck:
-      return "sensor_stuck";
-    case Fault::kNonFiniteInput:
-      return "non_finite_input";
-    case Fault::kAngleLimit:
-      return "angle_limit";
-    case Fault::kVibrationLimit:
-      return "vibration_limit";
-    case Fault::kDaqReadError:
-      return "daq_read_error";
-    case Fault::kDaqWriteError:
-      return "daq_write_error";
-    case Fault::kDaqTimeout:
-      return "daq_timeout";
-    case Fault::kOverrunBurst:
-      return "overrun_burst";
-    case Fault::kNonFiniteOutput:
-      return "non_finite_output";
-    case Fault::kQpIterationBurst:
-      return "qp_iteration_burst";
-    case Fault::kInternalError:
-      return "internal_error";
-    case Fault::kTravelLimit:
-      return "travel_limit";
-  }
-  return "unknown";
-}
+using text::num;
 
 std::string_view to_string(SupervisorState s) noexcept {
   switch (s) {
@@ -54,28 +25,7 @@ std::string_view to_string(SupervisorState s) noexcept {
   return "unknown";
 }
 
-std::string_view to_string(InputChannel c) noexcept {
-  switch (c) {
-    case InputChannel::kNone:
-      return "-";
-    case InputChannel::kTheta:
-      return "theta";
-    case InputChannel::kVibration:
-      return "vibration";
-  }
-  return "unknown";
-}
-
 namespace {
-
-constexpr double kRadToDeg = 180.0 / std::numbers::pi;
-constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-
-std::string num(double v) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%g", v);
-  return buf;
-}
 
 void demand(bool ok, const std::string& message) {
   if (!ok) throw std::invalid_argument(message);
@@ -84,11 +34,9 @@ void demand(bool ok, const std::string& message) {
 // Half a code is where quantised Gaussian noise stops being able to hold one code for
 // `stuck_samples` readings in a row: at sigma = 0.5 code the likeliest code has probability
 // 0.68 (true value at a code centre), so 200 identical readings have odds of about 1e-33.
-bool noisy_channel(double noise_v, const hal::AnalogChannel& ch, int bits, bool ideal) {
-  if (!(noise_v > 0.0)) return false;
-  if (ideal) return true;
-  const double code_v = (ch.max_v - ch.min_v) / std::ldexp(1.0, bits);
-  return noise_v >= 0.5 * code_v;
+// Without codes (the ideal DAQ) any noise moves the reading.
+bool noisy_channel(double noise_v, const hal::DaqParams& daq, const hal::AnalogChannel& ch) {
+  return noise_v > 0.0 && noise_v >= 0.5 * hal::code_step_v(daq, ch);
 }
 
 }  // namespace
@@ -102,10 +50,8 @@ SensorContext sensor_context(const config::Config& cfg) {
     s.vibration_noisy = true;
     return s;
   }
-  s.theta_noisy = noisy_channel(cfg.sim.noise.theta_v, cfg.daq.theta_in, cfg.daq.resolution_bits,
-                                cfg.daq.ideal);
-  s.vibration_noisy = noisy_channel(cfg.sim.noise.strain_v, cfg.daq.strain_in,
-                                    cfg.daq.resolution_bits, cfg.daq.ideal);
+  s.theta_noisy = noisy_channel(cfg.sim.noise.theta_v, cfg.daq, cfg.daq.theta_in);
+  s.vibration_noisy = noisy_channel(cfg.sim.noise.strain_v, cfg.daq, cfg.daq.strain_in);
   return s;
 }
 
@@ -128,7 +74,7 @@ Supervisor::Supervisor(const config::SupervisorParams& params, int overrun_burst
              ") must be > 0 for the angle limit");
   demand(std::isfinite(sensors.stuck_drive_v) && sensors.stuck_drive_v >= 0.0,
          "stuck_drive_v (" + num(sensors.stuck_drive_v) + ") must be >= 0");
-  theta_limit_v_ = params.theta_limit_deg / kRadToDeg * sensors.theta_gain_v_per_rad;
+  theta_limit_v_ = params.theta_limit_deg / mpc::kRadToDeg * sensors.theta_gain_v_per_rad;
 }
 
 bool Supervisor::arm() noexcept {
@@ -181,7 +127,7 @@ Fault Supervisor::check_inputs(hal::IoStatus read_status, const hal::DaqInputs& 
   if (std::abs(in.v_theta_v) > theta_limit_v_) {
     return latch({.fault = Fault::kAngleLimit,
                   .channel = InputChannel::kTheta,
-                  .value = in.v_theta_v / sensors_.theta_gain_v_per_rad * kRadToDeg,
+                  .value = mpc::theta_deg_of(in.v_theta_v, sensors_.theta_gain_v_per_rad),
                   .limit = params_.theta_limit_deg});
   }
   if (std::abs(in.v_vib_v) > params_.vibration_limit_v) {
@@ -229,14 +175,12 @@ Fault Supervisor::check_stuck(const hal::DaqInputs& in) noexcept {
   return Fault::kNone;
 }
 
-Fault Supervisor::check_control(mpc::DmcStatus status, const mpc::Vec2& u) noexcept {
+Fault Supervisor::check_control(const LawOutcome& outcome, const mpc::Vec2& u) noexcept {
+  if (outcome.fault.fault != Fault::kNone) return latch(outcome.fault);
   if (!std::isfinite(u[0]) || !std::isfinite(u[1])) {
     return latch({.fault = Fault::kNonFiniteOutput, .value = std::isfinite(u[0]) ? u[1] : u[0]});
   }
-  if (status == mpc::DmcStatus::kNonFiniteInput) {
-    return latch({.fault = Fault::kNonFiniteInput, .value = kNaN});
-  }
-  qp_limit_run_ = status == mpc::DmcStatus::kIterationLimit ? qp_limit_run_ + 1 : 0;
+  qp_limit_run_ = outcome.solver_limit ? qp_limit_run_ + 1 : 0;
   if (qp_limit_run_ >= static_cast<std::uint64_t>(params_.qp_iteration_limit_burst)) {
     return latch({.fault = Fault::kQpIterationBurst,
                   .limit = static_cast<double>(params_.qp_iteration_limit_burst),

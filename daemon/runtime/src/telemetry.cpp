@@ -2,7 +2,6 @@
 
 #include <pthread.h>
 #include <readerwriterqueue/readerwriterqueue.h>
-#include <signal.h>
 
 #include <array>
 #include <cerrno>
@@ -15,6 +14,7 @@
 #include <thread>
 #include <vector>
 
+#include "flexctl/runtime/signals.hpp"
 #include "flexctl/version.hpp"
 #include "spdlog/spdlog.h"
 
@@ -78,29 +78,21 @@ struct Out {
   }
 };
 
-void block_stop_signals() noexcept {
-  // Leave SIGINT/SIGTERM to the threads that are not in the data path.
-  sigset_t set;
-  sigemptyset(&set);
-  sigaddset(&set, SIGINT);
-  sigaddset(&set, SIGTERM);
-  pthread_sigmask(SIG_BLOCK, &set, nullptr);
-}
-
 }  // namespace
 
 std::string_view csv_header_row() noexcept { return kHeaderRow; }
 
 std::size_t format_csv_row(const CycleRecord& rec, bool theta_is_truth,
+                           std::span<const std::string_view> law_status_names,
                            std::span<char> buf) noexcept {
   Out o{buf.data(), buf.data() + buf.size()};
   o.u64(rec.sample);
   o.ch(',');
   o.num(rec.t_s, kTimeDigits);
   o.ch(',');
-  o.num(theta_is_truth ? rec.theta_true_deg : rec.theta_meas_deg, kValueDigits);
+  o.num(theta_is_truth ? rec.truth.theta_deg : rec.theta_meas_deg, kValueDigits);
   o.ch(',');
-  o.num(rec.tip_true_mm, kValueDigits);
+  o.num(rec.truth.tip_mm, kValueDigits);
   o.ch(',');
   o.num(rec.y[0], kValueDigits);
   o.ch(',');
@@ -118,7 +110,13 @@ std::size_t format_csv_row(const CycleRecord& rec, bool theta_is_truth,
   o.ch(',');
   o.num(rec.theta_meas_deg, kValueDigits);
   o.ch(',');
-  o.str(rec.controlled ? mpc::to_string(rec.dmc_status) : std::string_view("none"));
+  if (!rec.controlled) {
+    o.str("none");
+  } else if (rec.law_status < law_status_names.size()) {
+    o.str(law_status_names[rec.law_status]);
+  } else {
+    o.u64(rec.law_status);
+  }
   o.ch(',');
   o.str(hal::to_string(rec.read_status));
   o.ch(',');
@@ -157,8 +155,12 @@ std::string utc_timestamp() {
 }
 
 struct TelemetryWriter::Impl {
-  Impl(std::filesystem::path p, std::size_t capacity, TelemetryInfo i)
-      : path(std::move(p)), info(std::move(i)), queue(capacity), file_buffer(kFileBufferBytes) {}
+  Impl(std::filesystem::path p, std::size_t capacity, TelemetryInfo i, RecordSink* next)
+      : path(std::move(p)),
+        info(std::move(i)),
+        downstream(next),
+        queue(capacity),
+        file_buffer(kFileBufferBytes) {}
 
   void write_raw(std::string_view s) noexcept {
     if (write_errno.load(std::memory_order_relaxed) != 0) return;
@@ -213,8 +215,9 @@ struct TelemetryWriter::Impl {
     std::size_t n = 0;
     CycleRecord rec;
     while (queue.try_dequeue(rec)) {
-      const std::size_t len = format_csv_row(rec, info.theta_is_truth, row);
+      const std::size_t len = format_csv_row(rec, info.theta_is_truth, info.law_status_names, row);
       write_raw(std::string_view(row.data(), len));
+      if (downstream != nullptr) downstream->push(rec);
       ++n;
     }
     if (n > 0) {
@@ -237,6 +240,7 @@ struct TelemetryWriter::Impl {
 
   std::filesystem::path path;
   TelemetryInfo info;
+  RecordSink* downstream;
   moodycamel::ReaderWriterQueue<CycleRecord> queue;
   std::vector<char> file_buffer;
   std::FILE* file = nullptr;
@@ -252,12 +256,13 @@ struct TelemetryWriter::Impl {
 
 TelemetryWriter::TelemetryWriter(const std::filesystem::path& file,
                                  const config::TelemetryParams& params, const TelemetryInfo& info,
-                                 bool start_writer) {
+                                 bool start_writer, RecordSink* downstream) {
   if (params.ring_capacity < 1) {
     throw std::invalid_argument("telemetry.ring_capacity (" + std::to_string(params.ring_capacity) +
                                 ") must be >= 1");
   }
-  impl_ = std::make_unique<Impl>(file, static_cast<std::size_t>(params.ring_capacity), info);
+  impl_ = std::make_unique<Impl>(file, static_cast<std::size_t>(params.ring_capacity), info,
+                                 downstream);
   impl_->file = std::fopen(file.c_str(), "w");
   if (impl_->file == nullptr) {
     const int err = errno;

@@ -93,7 +93,6 @@ class IdentifyLoop : public ::testing::Test {
     runtime::RunOptions o;
     o.mode = runtime::LoopMode::kStepped;
     o.sensors = runtime::sensor_context(cfg_);
-    o.sim = &sim;
     o.handle_signals = false;
     return o;
   }

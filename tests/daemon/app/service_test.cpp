@@ -18,6 +18,8 @@
 #include <thread>
 #include <variant>
 
+#include "flexctl/app/client.hpp"
+#include "flexctl/app/service_protocol.hpp"
 #include "flexctl/app/setup.hpp"
 #include "flexctl/config/config.hpp"
 #include "flexctl/hal/beam_model.hpp"

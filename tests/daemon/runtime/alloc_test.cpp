@@ -4,10 +4,13 @@
 
 #include <gtest/gtest.h>
 
+#include <array>
 #include <cstdint>
 #include <filesystem>
 #include <new>
 #include <optional>
+#include <span>
+#include <string_view>
 #include <vector>
 
 #include "doubles.hpp"
@@ -46,7 +49,7 @@ TEST(AllocationContractTest, ControlCycleStepNeverAllocates) {
   sensors.theta_noisy = true;
   sensors.vibration_noisy = true;
   ControlCycle cycle(daq, scheme, config::SupervisorParams{}, 5, sensors,
-                     CycleOptions{.telemetry = &telemetry, .clock = &rt::now_ns});
+                     CycleOptions{.sink = &telemetry, .clock = &rt::now_ns});
   cycle.request_arm();
   (void)cycle.step({.sample = 0});
   ASSERT_EQ(cycle.supervisor().state(), SupervisorState::kArmed);
@@ -131,27 +134,30 @@ TEST(AllocationContractTest, RealTimeLoopThreadNeverAllocates) {
 }
 
 // Negative control: the same hooks see an allocation made in the loop thread's cycles.
-class AllocatingScheme final : public mpc::Scheme {
+class AllocatingLaw final : public CycleLaw {
  public:
   void reset(const mpc::Vec2&, const mpc::Vec2&) noexcept override {}
-  mpc::DmcStatus update(const mpc::Vec2&, mpc::Vec2& u) noexcept override {
+  LawOutcome update(const mpc::Vec2&, mpc::Vec2& u) noexcept override {
     auto* volatile p = new (std::nothrow) double(1.0);
     u = {*p, 0.0};
     delete p;
-    return mpc::DmcStatus::kUnconstrained;
+    return {};
   }
   void commit(const mpc::Vec2&) noexcept override {}
-  void set_setpoint(double) noexcept override {}
-  [[nodiscard]] mpc::SchemeKind kind() const noexcept override { return mpc::SchemeKind::kNC; }
-  [[nodiscard]] double hessian_condition() const noexcept override { return 1.0; }
+  [[nodiscard]] std::span<const std::string_view> status_names() const noexcept override {
+    return kNames;
+  }
+
+ private:
+  static constexpr std::array<std::string_view, 1> kNames = {"allocating"};
 };
 
 TEST(AllocationContractTest, LoopThreadCounterCatchesAnAllocatingScheme) {
   ScriptedDaq daq;
-  AllocatingScheme scheme;
+  AllocatingLaw law;
   config::LoopParams loop;
   LoopThreadCount count;
-  RtLoop rt_loop(daq, scheme, loop, config::SupervisorParams{}, config::TelemetryParams{}, {},
+  RtLoop rt_loop(daq, law, loop, config::SupervisorParams{}, config::TelemetryParams{}, {},
                  counted(LoopMode::kStepped, 1.0, count));
   rt_loop.arm();
   rt_loop.start();

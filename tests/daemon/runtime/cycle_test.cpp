@@ -367,8 +367,8 @@ TEST(ControlCycleTest, RecordCarriesTimeAndMeasuredAngle) {
   EXPECT_DOUBLE_EQ(r.t_s, 7 * kTs);
   EXPECT_EQ(r.wake_late_us, 12.5);
   EXPECT_NEAR(r.theta_meas_deg, 57.29577951308232, 1e-9);  // 1 rad at k_theta = 0.3979 V/rad
-  EXPECT_TRUE(std::isnan(r.theta_true_deg));               // no sim truth on this DAQ
-  EXPECT_TRUE(std::isnan(r.tip_true_mm));
+  EXPECT_TRUE(std::isnan(r.truth.theta_deg));              // no sim truth on this DAQ
+  EXPECT_TRUE(std::isnan(r.truth.tip_mm));
 }
 
 }  // namespace

@@ -8,6 +8,9 @@
 #include <stdexcept>
 #include <string>
 
+#include "daemon/doubles.hpp"
+#include "flexctl/runtime/scheme_law.hpp"
+
 namespace flexctl::runtime {
 namespace {
 
@@ -126,33 +129,63 @@ TEST_F(SupervisorTest, OverrunBurstNeedsConsecutiveOverruns) {
 }
 
 TEST_F(SupervisorTest, ControlChecks) {
+  const LawOutcome solved{};
+  const LawOutcome limit{.solver_limit = true};
   {
     Supervisor s = make();
     ASSERT_TRUE(s.arm());
-    EXPECT_EQ(s.check_control(mpc::DmcStatus::kConstrained, {kNaN, 0.0}), Fault::kNonFiniteOutput);
+    EXPECT_EQ(s.check_control(solved, {kNaN, 0.0}), Fault::kNonFiniteOutput);
   }
   {
     Supervisor s = make();
     ASSERT_TRUE(s.arm());
     const double inf = std::numeric_limits<double>::infinity();
-    EXPECT_EQ(s.check_control(mpc::DmcStatus::kUnconstrained, {0.0, inf}), Fault::kNonFiniteOutput);
+    EXPECT_EQ(s.check_control(solved, {0.0, inf}), Fault::kNonFiniteOutput);
   }
   {
+    // A fault the law reports latches as the law gave it, numbers included.
     Supervisor s = make();
     ASSERT_TRUE(s.arm());
-    EXPECT_EQ(s.check_control(mpc::DmcStatus::kNonFiniteInput, {0.0, 0.0}), Fault::kNonFiniteInput);
+    const LawOutcome travel{.fault = {.fault = Fault::kTravelLimit,
+                                      .channel = InputChannel::kTheta,
+                                      .value = 121.0,
+                                      .limit = 120.0}};
+    EXPECT_EQ(s.check_control(travel, {0.0, 0.0}), Fault::kTravelLimit);
+    EXPECT_EQ(s.fault_info().value, 121.0);
+    EXPECT_EQ(s.fault_info().limit, 120.0);
+    EXPECT_EQ(s.fault_info().channel, InputChannel::kTheta);
   }
   {
     // qp_iteration_limit_burst = 3: two in a row, a solved sample, then three in a row.
     Supervisor s = make();
     ASSERT_TRUE(s.arm());
-    const mpc::DmcStatus seq[] = {mpc::DmcStatus::kIterationLimit, mpc::DmcStatus::kIterationLimit,
-                                  mpc::DmcStatus::kConstrained, mpc::DmcStatus::kIterationLimit,
-                                  mpc::DmcStatus::kIterationLimit};
-    for (mpc::DmcStatus st : seq) EXPECT_EQ(s.check_control(st, {1.0, 1.0}), Fault::kNone);
-    EXPECT_EQ(s.check_control(mpc::DmcStatus::kIterationLimit, {1.0, 1.0}),
-              Fault::kQpIterationBurst);
+    const LawOutcome seq[] = {limit, limit, solved, limit, limit};
+    for (const LawOutcome& o : seq) EXPECT_EQ(s.check_control(o, {1.0, 1.0}), Fault::kNone);
+    EXPECT_EQ(s.check_control(limit, {1.0, 1.0}), Fault::kQpIterationBurst);
     EXPECT_EQ(s.fault_info().count, 3u);
+  }
+}
+
+// The scheme's law maps the DMC statuses onto the cycle's outcome: a non-finite measurement is
+// the kNonFiniteInput fault, an iteration limit is a solver limit, and the status keeps the
+// DmcStatus under its mpc::to_string name.
+TEST(SchemeLawTest, MapsDmcStatusesOntoTheCycleOutcome) {
+  test::ProportionalScheme nan_in(0.5, 40.0, 10.0, test::SchemeScript{.nonfinite_input_at = 1});
+  SchemeLaw law(nan_in);
+  mpc::Vec2 u{};
+  const LawOutcome a = law.update({0.0, 0.0}, u);
+  EXPECT_EQ(a.fault.fault, Fault::kNonFiniteInput);
+  EXPECT_EQ(law.status_names()[a.status], "non_finite_input");
+  test::ProportionalScheme limited(0.5, 40.0, 10.0, test::SchemeScript{.iteration_limit_from = 1});
+  SchemeLaw limited_law(limited);
+  const LawOutcome b = limited_law.update({0.0, 0.0}, u);
+  EXPECT_TRUE(b.solver_limit);
+  EXPECT_EQ(b.fault.fault, Fault::kNone);
+  EXPECT_EQ(limited_law.status_names()[b.status], "iteration_limit");
+  ASSERT_EQ(law.status_names().size(), static_cast<std::size_t>(mpc::kDmcStatusCount));
+  for (int k = 0; k < mpc::kDmcStatusCount; ++k) {
+    EXPECT_EQ(law.status_names()[static_cast<std::size_t>(k)],
+              mpc::to_string(static_cast<mpc::DmcStatus>(k)));
   }
 }
 

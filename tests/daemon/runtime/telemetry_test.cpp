@@ -138,18 +138,23 @@ TEST(TelemetryTest, FullDiskIsReportedByClose) {
   }
 }
 
+// Law status names as a law gives them (static storage), the second one longer than any DMC
+// status, for the widest row.
+constexpr std::array<std::string_view, 2> kNames = {"unconstrained",
+                                                    "a_law_status_name_longer_than_any"};
+
 TEST(TelemetryTest, RowColumnsMatchTheHeaderAndThetaSourceIsSelectable) {
   CycleRecord r = record(3);
-  r.theta_true_deg = 44.5;
+  r.truth.theta_deg = 44.5;
   r.theta_meas_deg = 44.25;
-  r.tip_true_mm = 1.25;
+  r.truth.tip_mm = 1.25;
   r.fault = Fault::kAngleLimit;
   r.state = SupervisorState::kFault;
   r.controlled = false;
   r.wake_late_us = 12.5;
   std::array<char, kMaxCsvRowChars> buf{};
-  const std::string truth(buf.data(), format_csv_row(r, true, buf));
-  const std::string meas(buf.data(), format_csv_row(r, false, buf));
+  const std::string truth(buf.data(), format_csv_row(r, true, kNames, buf));
+  const std::string meas(buf.data(), format_csv_row(r, false, kNames, buf));
   EXPECT_EQ(truth.substr(0, 15), "3,0.03,44.5,1.2");
   EXPECT_EQ(meas.substr(0, 16), "3,0.03,44.25,1.2");
   const auto count = [](const std::string& s, char c) {
@@ -166,13 +171,13 @@ TEST(TelemetryTest, RowColumnsMatchTheHeaderAndThetaSourceIsSelectable) {
   wide.sample = ~std::uint64_t{0};
   wide.t_s = wide.wake_late_us = wide.compute_us = -1.2345678901234e-300;
   wide.y = wide.u_cmd = wide.u_applied = {-1.2345678901234e-300, -1.2345678901234e-300};
-  wide.theta_meas_deg = wide.theta_true_deg = wide.tip_true_mm = -1.2345678901234e-300;
+  wide.theta_meas_deg = wide.truth.theta_deg = wide.truth.tip_mm = -1.2345678901234e-300;
   wide.fault = Fault::kQpIterationBurst;
   wide.controlled = true;
-  wide.dmc_status = mpc::DmcStatus::kNonFiniteInput;
+  wide.law_status = 1;  // the longest name of kNames
   wide.read_status = hal::IoStatus::kWriteError;
   wide.write_status = hal::IoStatus::kWriteError;
-  const std::string w(buf.data(), format_csv_row(wide, true, buf));
+  const std::string w(buf.data(), format_csv_row(wide, true, kNames, buf));
   EXPECT_EQ(w.front(), '1');
   EXPECT_EQ(count(w, ','), count(std::string(csv_header_row()), ','));
 }

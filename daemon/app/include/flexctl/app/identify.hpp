@@ -50,18 +50,21 @@ class PlanLaw final : public runtime::CycleLaw {
 
   /// Back to sample 0 with an empty recording. @note Real-time safe.
   void reset(const mpc::Vec2& y, const mpc::Vec2& u_held) noexcept override;
-  /// The plan's outputs of this sample, or 0 V (done, aborted). @note Real-time safe:
-  /// noexcept, allocation-free, O(1) (tested).
-  [[nodiscard]] mpc::DmcStatus update(const mpc::Vec2& y, mpc::Vec2& u) noexcept override;
+  /// The plan's outputs of this sample, or 0 V (done, aborted); status "plan" while the plan
+  /// plays, "plan_done" after it; the fault is kTravelLimit (angle in deg against the limit in
+  /// deg) once the player aborted on the angle. @note Real-time safe: noexcept,
+  /// allocation-free, O(1) (tested).
+  [[nodiscard]] runtime::LawOutcome update(const mpc::Vec2& y, mpc::Vec2& u) noexcept override;
   /// Records y and the applied outputs of a sample the plan drove. @note Real-time safe.
   void commit(const mpc::Vec2& u_applied) noexcept override;
-  /// kTravelLimit (angle in deg against the limit in deg) once the player aborted on the angle.
-  /// @note Real-time safe.
-  [[nodiscard]] runtime::FaultInfo fault() const noexcept override;
+  /// "plan", "plan_done". @note Real-time safe.
+  [[nodiscard]] std::span<const std::string_view> status_names() const noexcept override;
 
   [[nodiscard]] const identification::PlanPlayer& player() const noexcept { return player_; }
 
  private:
+  [[nodiscard]] runtime::FaultInfo abort_fault() const noexcept;
+
   const identification::StepTestPlan* plan_;
   identification::Recording* recording_;
   identification::PlanPlayer player_;

@@ -8,6 +8,9 @@
 #include <optional>
 #include <vector>
 
+#include "flexctl/runtime/record.hpp"
+#include "flexctl/runtime/record_sink.hpp"
+
 namespace flexctl::app {
 
 /// Plant truth of a run on the sub-step grid, one entry per sub-step (equal spacing).
@@ -42,7 +45,11 @@ struct RunMetrics {
 ///
 /// Precondition: t advances by dt_s per sample (the sub-step grid or the loop period).
 /// Not real-time safe (push may allocate past `expected_samples`).
-class MetricsAccumulator {
+///
+/// As a runtime::RecordSink it takes a run's cycle records at the loop period (downstream of
+/// the telemetry writer, off the real-time thread): each record's truth and applied outputs are
+/// one sample; a record without truth (hardware, or the trip of an internal error) is skipped.
+class MetricsAccumulator final : public runtime::RecordSink {
  public:
   /// dt_s: sample spacing [s] (> 0); setpoint_deg: joint-angle setpoint [deg]; memory for
   /// expected_samples samples is reserved up front (more may be pushed; finish() refuses a run
@@ -53,9 +60,14 @@ class MetricsAccumulator {
   /// at the actuators [V].
   void push(double t_s, double theta_deg, double tip_mm, double v_m_v, double v_p_v);
 
+  /// One cycle record as one sample: push(t_s, truth.theta_deg, truth.tip_mm, u_applied). Out of
+  /// memory, the accumulator is spent and finish() says so. @note Not real-time safe.
+  void push(const runtime::CycleRecord& rec) noexcept override;
+
   /// The metrics of the samples pushed so far; the accumulator is spent (its tip store is
   /// filtered in place). @throws std::logic_error if called twice or if samples came closer
-  /// than dt_s, so that the ring lost part of the last second.
+  /// than dt_s, so that the ring lost part of the last second; std::bad_alloc if a record could
+  /// not be kept.
   [[nodiscard]] RunMetrics finish();
 
  private:
@@ -63,6 +75,7 @@ class MetricsAccumulator {
   double setpoint_deg_;
   double target_deg_;  // t98 level, 0.98 setpoint_deg_
   bool finished_ = false;
+  bool out_of_memory_ = false;
   std::size_t n_ = 0;
   std::vector<double> tip_mm_;
   std::optional<std::size_t> i14_, i15_, rotation_;  // first sample at/after 14 s, 15 s, t98

@@ -5,6 +5,7 @@
 /// that prints them (`run --json`, `simulate --json`, `status`). Not real-time safe.
 
 #include "flexctl/app/json.hpp"
+#include "flexctl/app/metrics.hpp"
 #include "flexctl/runtime/loop.hpp"
 
 namespace flexctl::app {
@@ -13,5 +14,10 @@ namespace flexctl::app {
 /// compute_us{p50,p99,max}, telemetry_dropped, exit, fault, sched_fifo, memory_locked}` into
 /// the open object of `w`.
 void write_loop_json(JsonWriter& w, const runtime::LoopStats& stats);
+
+/// Writes the Table 4 metrics `tip_max_14_15_mm, tip_max_after_rotation_mm, damping_ratio_pct,
+/// theta_final_deg, rotation_time_s, motor_v_peak, pzt_v_peak` into the open object of `w`
+/// (a metric the run does not define is null).
+void write_metrics_json(JsonWriter& w, const RunMetrics& m);
 
 }  // namespace flexctl::app

@@ -1,61 +1,26 @@
 #pragma once
 
 /// @file
-/// `flexctl serve`: the daemon that holds the DAQ and runs one command at a time from a Unix
-/// stream socket, and the client side of `flexctl status` / `flexctl stop`.
-///
-/// Protocol: one request per line (`\n`, at most kMaxRequestBytes bytes before it, printable
-/// ASCII words separated by blanks), one answer line per request:
-///   `run <NC|MC|PC|MP|MIMO> [setpoint_deg] [duration_s]` -> `ok running <scheme> ...`
-///   `identify`                                             -> `ok identifying ...` (the plan of
-///                                                             `identification.*`; the model file
-///                                                             goes to the run's directory)
-///   `stop`                                                 -> `ok stopping` | `ok idle`
-///   `status`                                               -> one JSON object
-///   `status text`                                          -> `ok <state> ...` (for people)
-/// Anything else (unknown command, bad argument, over-long line, non-UTF-8 or control bytes)
-/// gets `error <reason>` and the connection stays usable. Not real-time code: everything here
+/// `flexctl serve`: the daemon that holds the DAQ (an exclusive lock), serves the control
+/// socket (control_socket.hpp) in the request language of service_protocol.hpp, runs one job
+/// at a time in its run slot (run_slot.hpp), feeds systemd's watchdog only while the loop's
+/// heartbeat advances, and stops a running job on SIGINT/SIGTERM. Not real-time code: all of it
 /// runs on the service thread, never on the loop thread.
 
 #include <chrono>
 #include <cstdint>
 #include <filesystem>
 #include <memory>
-#include <optional>
 #include <stdexcept>
 #include <string>
-#include <string_view>
-#include <variant>
 
 #include "flexctl/config/config.hpp"
-#include "flexctl/mpc/scheme.hpp"
 #include "flexctl/runtime/loop.hpp"
 
 namespace flexctl::app {
 
-/// Longest request line [bytes], the newline excluded.
-inline constexpr std::size_t kMaxRequestBytes = 256;
-
 /// Default control socket (systemd's RuntimeDirectory=flexctl).
 inline constexpr const char* kDefaultSocketPath = "/run/flexctl/flexctl.sock";
-
-/// One parsed request.
-struct Request {
-  enum class Kind : std::uint8_t { kRun, kIdentify, kStop, kStatus };
-  Kind kind = Kind::kStatus;
-  mpc::SchemeKind scheme = mpc::SchemeKind::kMP;  ///< kRun only
-  std::optional<double> setpoint_deg;             ///< kRun: joint-angle setpoint [deg]
-  std::optional<double> duration_s;               ///< kRun: run length [s]; 0 = until stop
-  bool text = false;  ///< kStatus: `status text`, one human-readable `ok ...` line, not JSON
-};
-
-/// A request, or the reason it was refused (the text after `error `).
-using ParseResult = std::variant<Request, std::string>;
-
-/// Parses one line without its newline (a trailing `\r` is accepted). Checks syntax and number
-/// formats only (finite numbers, duration >= 0); limits that depend on the configuration are the
-/// server's. @note Not real-time safe.
-[[nodiscard]] ParseResult parse_request(std::string_view line);
 
 /// The watchdog rule: while idle every ping goes out; while a run is active a ping goes out only
 /// if the loop heartbeat advanced since the previous decision, so a stuck loop stops the pings
@@ -114,18 +79,5 @@ class Server {
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };
-
-/// No daemon listens on the socket (absent, stale or refusing): the clients exit 2 on it.
-class NoDaemonError : public std::runtime_error {
- public:
-  using std::runtime_error::runtime_error;
-};
-
-/// Sends one request line to the daemon and returns its answer line (without the newline).
-/// @throws NoDaemonError when no daemon listens on `socket_path` (the message names it),
-/// std::runtime_error when the daemon does not answer within `timeout`.
-[[nodiscard]] std::string client_request(
-    const std::filesystem::path& socket_path, std::string_view line,
-    std::chrono::milliseconds timeout = std::chrono::milliseconds(5000));
 
 }  // namespace flexctl::app

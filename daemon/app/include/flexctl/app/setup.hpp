@@ -9,7 +9,6 @@
 
 #include "flexctl/config/config.hpp"
 #include "flexctl/hal/beam_model.hpp"
-#include "flexctl/hal/daq.hpp"
 #include "flexctl/mpc/scheme.hpp"
 #include "flexctl/mpc/step_model.hpp"
 
@@ -66,12 +65,5 @@ namespace flexctl::app {
 [[nodiscard]] std::unique_ptr<mpc::Scheme> build_scheme(
     const config::Config& cfg, mpc::SchemeKind kind, const mpc::PlantStepModels& models,
     mpc::RealizationCache* realizations = nullptr);
-
-/// The configured DAQ backend (`daq.backend`: sim or comedi; never chosen silently). The sim
-/// backend needs the plant; `real_time` makes its slow-read faults really sleep.
-/// @throws std::invalid_argument for an unknown or unavailable backend, std::runtime_error when
-/// the device cannot be opened (the message names the path).
-[[nodiscard]] std::unique_ptr<hal::Daq> make_daq(const config::Config& cfg,
-                                                 const hal::BeamModel& plant, bool real_time);
 
 }  // namespace flexctl::app

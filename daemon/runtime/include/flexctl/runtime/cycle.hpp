@@ -5,91 +5,33 @@
 /// runner and in the real-time loop. Time (sample index, t_s, wake lateness) is an input.
 
 #include <cstdint>
-#include <limits>
-#include <optional>
-#include <vector>
+#include <span>
+#include <string_view>
 
 #include "flexctl/config/config.hpp"
 #include "flexctl/hal/daq.hpp"
-#include "flexctl/mpc/scheme.hpp"
+#include "flexctl/runtime/history.hpp"
 #include "flexctl/runtime/law.hpp"
+#include "flexctl/runtime/record.hpp"
+#include "flexctl/runtime/record_sink.hpp"
 #include "flexctl/runtime/supervisor.hpp"
-
-namespace flexctl::hal {
-class SimDaq;
-}
+#include "flexctl/runtime/truth_probe.hpp"
 
 namespace flexctl::runtime {
-
-class TelemetryWriter;
-
-/// Everything one sample did, fixed-size and trivially copyable (it crosses the SPSC ring).
-/// After a fault `u_applied` is 0 V, unless the zeroing write failed too: then it is what the
-/// backend says the outputs still hold (NaN: unknown).
-struct CycleRecord {
-  static constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-
-  std::uint64_t sample = 0;      ///< sample index k, from 0, no gaps
-  double t_s = 0.0;              ///< scheduled time of the sample since the start [s]
-  double wake_late_us = 0.0;     ///< wake time minus deadline [us]; 0 in stepped runs
-  double compute_us = kNaN;      ///< wake to outputs written [us]; NaN without a clock
-  bool overrun = false;          ///< the loop overran this sample's deadline (see loop.hpp)
-  mpc::Vec2 y{};                 ///< measured [V_theta, V_vib] [V]
-  mpc::Vec2 u_cmd{};             ///< controller outputs [v_m, v_p] at the actuator [V]
-  mpc::Vec2 u_applied{};         ///< outputs the actuators got (clamped, quantised) [V]
-  double theta_meas_deg = kNaN;  ///< y[0] / k_theta [deg]
-  double theta_true_deg = kNaN;  ///< sim truth: hub angle [deg]; NaN on hardware
-  double tip_true_mm = kNaN;     ///< sim truth: elastic tip deflection w(L) [mm]; NaN on hardware
-  hal::IoStatus read_status = hal::IoStatus::kOk;
-  hal::IoStatus write_status = hal::IoStatus::kOk;  ///< of the write, or of make_safe on a fault
-  bool controlled = false;  ///< the controller ran this sample (ARMED); else dmc is unset
-  mpc::DmcStatus dmc_status = mpc::DmcStatus::kUnconstrained;
-  int qp_iterations = 0;  ///< Scheme::last_qp_iterations() of the sample (when controlled)
-  SupervisorState state = SupervisorState::kSafe;  ///< state at the end of the sample
-  Fault fault = Fault::kNone;                      ///< the latched fault (kNone while none)
-};
-
-/// Time of one sample, given by the runner.
-struct CycleInput {
-  std::uint64_t sample = 0;   ///< sample index k
-  double t_s = 0.0;           ///< scheduled sample time [s] (k Ts in stepped runs)
-  double wake_late_us = 0.0;  ///< wake lateness [us]
-  bool overrun = false;       ///< this sample overran (the supervisor counts bursts)
-  std::int64_t wake_ns = 0;   ///< monotonic wake time [ns], the start of compute_us
-};
-
-/// The last N cycle records, oldest overwritten; preallocated at construction.
-class CycleHistory {
- public:
-  /// @throws std::invalid_argument when capacity < 1 (`supervisor.history_cycles`).
-  explicit CycleHistory(int capacity);
-
-  /// @note Real-time safe: copies into the preallocated ring.
-  void push(const CycleRecord& rec) noexcept;
-  /// Records held, oldest first. @note Not real-time safe (allocates the result).
-  [[nodiscard]] std::vector<CycleRecord> snapshot() const;
-  [[nodiscard]] std::size_t size() const noexcept { return size_; }
-  [[nodiscard]] std::size_t capacity() const noexcept { return ring_.size(); }
-
- private:
-  std::vector<CycleRecord> ring_;
-  std::size_t next_ = 0;
-  std::size_t size_ = 0;
-};
 
 /// Monotonic clock [ns] used to time compute_us; a plain function so the cycle stays clock-free.
 using ClockFn = std::int64_t (*)() noexcept;
 
-/// Optional collaborators of a ControlCycle.
+/// Optional collaborators of a ControlCycle, handed in at setup.
 struct CycleOptions {
-  const hal::SimDaq* sim = nullptr;      ///< fills theta_true_deg / tip_true_mm when set
-  TelemetryWriter* telemetry = nullptr;  ///< receives every record (try_push) when set
-  ClockFn clock = nullptr;               ///< times compute_us when set; NaN otherwise
+  const TruthProbe* truth = nullptr;  ///< fills CycleRecord::truth every sample when set
+  RecordSink* sink = nullptr;         ///< receives every record on the loop thread (real-time safe)
+  ClockFn clock = nullptr;            ///< times compute_us when set; NaN otherwise
 };
 
 /// One sample: `daq.read -> supervisor.check -> (armed: law.update) -> daq.write ->
-/// law.commit(applied) -> history.push -> telemetry.try_push`. The law is a control scheme
-/// (SchemeLaw) or the identification plan (PlanLaw, identify.hpp).
+/// law.commit(applied) -> history.push -> sink.push`. The law is a control scheme
+/// (SchemeLaw) or any other CycleLaw, such as the application's identification plan.
 ///
 /// Outputs are 0 V unless ARMED (SAFE writes 0 V through `daq.write`, which reports what the
 /// outputs really got). The first failed check, or a fault the law reports from its update,
@@ -99,15 +41,10 @@ struct CycleOptions {
 /// law is reset from that sample's measurement (bumpless) and drives the same sample.
 class ControlCycle {
  public:
-  /// A cycle driven by a control scheme, which must outlive it.
-  /// @throws std::invalid_argument from the Supervisor or CycleHistory on bad settings.
-  ControlCycle(hal::Daq& daq, mpc::Scheme& scheme, const config::SupervisorParams& supervisor,
-               int overrun_burst, const SensorContext& sensors, const CycleOptions& options = {});
-  /// A cycle driven by any law, which must outlive it.
+  /// A cycle driven by `law`, which the caller owns and which must outlive the cycle.
   /// @throws std::invalid_argument from the Supervisor or CycleHistory on bad settings.
   ControlCycle(hal::Daq& daq, CycleLaw& law, const config::SupervisorParams& supervisor,
                int overrun_burst, const SensorContext& sensors, const CycleOptions& options = {});
-  // The law pointer may point into this object (the scheme's adapter): no copies, no moves.
   ControlCycle(const ControlCycle&) = delete;
   ControlCycle& operator=(const ControlCycle&) = delete;
 
@@ -140,6 +77,10 @@ class ControlCycle {
   [[nodiscard]] const Supervisor& supervisor() const noexcept { return supervisor_; }
   [[nodiscard]] const CycleHistory& history() const noexcept { return history_; }
   [[nodiscard]] const CycleRecord& last() const noexcept { return rec_; }
+  /// The names of the law's statuses (CycleRecord::law_status indexes them).
+  [[nodiscard]] std::span<const std::string_view> law_status_names() const noexcept {
+    return law_->status_names();
+  }
   /// Sample and time at which the fault latched (valid when faulted()).
   [[nodiscard]] std::uint64_t fault_sample() const noexcept { return fault_sample_; }
   [[nodiscard]] double fault_t_s() const noexcept { return fault_t_s_; }
@@ -152,8 +93,7 @@ class ControlCycle {
   void publish(CycleRecord& r) noexcept;
 
   hal::Daq& daq_;
-  std::optional<SchemeLaw> scheme_law_;  // set when built from a scheme
-  CycleLaw* law_;                        // scheme_law_ or the caller's law
+  CycleLaw* law_;
   Supervisor supervisor_;
   CycleHistory history_;
   CycleOptions options_;

@@ -6,7 +6,9 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <span>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "flexctl/runtime/cycle.hpp"
@@ -22,6 +24,8 @@ struct FaultReport {
   SupervisorState state_before = SupervisorState::kSafe;  ///< state when that sample began
   std::string detail;                                     ///< extra text (the exception message)
   std::vector<CycleRecord> cycles;                        ///< last cycles, oldest first
+  /// Names of the law's statuses, for the cycles' `dmc_status` column (static storage).
+  std::span<const std::string_view> law_status_names;
 };
 
 /// The report of a faulted cycle (its latched fault and history). @note Not real-time safe.

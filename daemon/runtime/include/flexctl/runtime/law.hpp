@@ -1,18 +1,39 @@
 #pragma once
 
 /// @file
-/// What drives the outputs of an ARMED sample of the ControlCycle: a control scheme (run,
-/// simulate, serve) or a step-test plan (identify). Both go through the same cycle, supervisor,
-/// DAQ and loop; only the law that turns the measurement into the outputs differs.
+/// What drives the outputs of an ARMED sample of the ControlCycle: a control scheme (SchemeLaw:
+/// run, simulate, serve) or a step-test plan (identify). Both go through the same cycle,
+/// supervisor, DAQ and loop; only the law that turns the measurement into the outputs differs.
+/// The cycle knows a law only through this interface and the neutral LawOutcome.
+
+#include <cstdint>
+#include <span>
+#include <string_view>
 
 #include "flexctl/mpc/scheme.hpp"
-#include "flexctl/runtime/supervisor.hpp"
+#include "flexctl/runtime/fault.hpp"
 
 namespace flexctl::runtime {
 
-/// The cycle's output law. Lifecycle as mpc::Scheme: `reset(y, u_held)` on arming, then per
-/// ARMED sample `update(y, u)`, and `commit(u_applied)` with what the DAQ really applied (not
-/// called in a sample that faulted). Every method runs on the loop thread.
+/// What a law's update did in one sample, in the terms the cycle and the supervisor act on.
+struct LawOutcome {
+  /// The law's own status of the sample, an index into its `status_names()` (recorded and
+  /// counted, never interpreted by the cycle).
+  std::uint8_t status = 0;
+  /// Solver iterations the update spent (0 without a solver).
+  int iterations = 0;
+  /// The law's solver stopped at its iteration cap and the law applied its documented fallback;
+  /// `supervisor.qp_iteration_limit_burst` of these in a row trip Fault::kQpIterationBurst.
+  bool solver_limit = false;
+  /// A fault the update found (Fault::kNone: none). The cycle latches it and writes 0 V in that
+  /// same sample, before anything the update computed reaches an amplifier.
+  FaultInfo fault;
+};
+
+/// The cycle's output law. Lifecycle: `reset(y, u_held)` on arming, then per ARMED sample
+/// `update(y, u)`, and `commit(u_applied)` with what the DAQ really applied (not called in a
+/// sample that faulted). Every method runs on the loop thread. The caller owns the law; it must
+/// outlive the cycle or loop it is given to.
 class CycleLaw {
  public:
   virtual ~CycleLaw() = default;
@@ -23,43 +44,14 @@ class CycleLaw {
 
   /// Outputs u [v_m, v_p] at the actuators [V] of this sample from its measurement y [V].
   /// @note Real-time safe: noexcept, allocation-free.
-  [[nodiscard]] virtual mpc::DmcStatus update(const mpc::Vec2& y, mpc::Vec2& u) noexcept = 0;
+  [[nodiscard]] virtual LawOutcome update(const mpc::Vec2& y, mpc::Vec2& u) noexcept = 0;
 
   /// The outputs actually applied this sample [V]. @note Real-time safe.
   virtual void commit(const mpc::Vec2& u_applied) noexcept = 0;
 
-  /// A fault the last update() found (kNone if none): the cycle latches it and writes 0 V in
-  /// that same sample, before anything the update computed reaches an amplifier.
-  /// @note Real-time safe.
-  [[nodiscard]] virtual FaultInfo fault() const noexcept { return {}; }
-
-  /// Active-set iterations the last update() spent (0 without a QP). @note Real-time safe.
-  [[nodiscard]] virtual int last_qp_iterations() const noexcept { return 0; }
-};
-
-/// The law of a control scheme: forwards to mpc::Scheme. The scheme must outlive it.
-class SchemeLaw final : public CycleLaw {
- public:
-  explicit SchemeLaw(mpc::Scheme& scheme) noexcept : scheme_(&scheme) {}
-
-  /// @note Real-time safe.
-  void reset(const mpc::Vec2& y, const mpc::Vec2& u_held) noexcept override {
-    scheme_->reset(y, u_held);
-  }
-  /// @note Real-time safe: the scheme's update (allocation-free, tested).
-  [[nodiscard]] mpc::DmcStatus update(const mpc::Vec2& y, mpc::Vec2& u) noexcept override {
-    return scheme_->update(y, u);
-  }
-  /// @note Real-time safe.
-  void commit(const mpc::Vec2& u_applied) noexcept override { scheme_->commit(u_applied); }
-
-  /// @note Real-time safe.
-  [[nodiscard]] int last_qp_iterations() const noexcept override {
-    return scheme_->last_qp_iterations();
-  }
-
- private:
-  mpc::Scheme* scheme_;
+  /// The names of LawOutcome::status, indexed by it, as telemetry and JSON print them. The
+  /// storage is static: the span stays valid after the law is gone. @note Real-time safe.
+  [[nodiscard]] virtual std::span<const std::string_view> status_names() const noexcept = 0;
 };
 
 }  // namespace flexctl::runtime

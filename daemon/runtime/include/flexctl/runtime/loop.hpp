@@ -22,29 +22,27 @@
 /// Exit code mapping (`exit_code`): 0 clean end (stop, signal, duration), 3 fault (outputs were
 /// zeroed), 1 internal error (exception in the loop thread; outputs were zeroed too).
 
-#include <array>
 #include <atomic>
 #include <cstddef>
 #include <cstdint>
-#include <cstring>
 #include <filesystem>
-#include <limits>
 #include <memory>
 #include <optional>
 #include <string>
 #include <string_view>
-#include <thread>
-#include <type_traits>
 
 #include "flexctl/config/config.hpp"
 #include "flexctl/hal/daq.hpp"
-#include "flexctl/mpc/scheme.hpp"
 #include "flexctl/runtime/cycle.hpp"
 #include "flexctl/runtime/fault_report.hpp"
+#include "flexctl/runtime/latency.hpp"
 #include "flexctl/runtime/law.hpp"
+#include "flexctl/runtime/record_sink.hpp"
 #include "flexctl/runtime/rt.hpp"
+#include "flexctl/runtime/seqlock.hpp"
 #include "flexctl/runtime/supervisor.hpp"
 #include "flexctl/runtime/telemetry.hpp"
+#include "flexctl/runtime/truth_probe.hpp"
 
 namespace flexctl::runtime {
 
@@ -72,37 +70,6 @@ enum class LoopExit : std::uint8_t {
 /// 1 internal error. @note Real-time safe.
 [[nodiscard]] int exit_code(LoopExit e) noexcept;
 
-/// p50 / p99 / max of a latency distribution [us]; NaN when nothing was recorded.
-struct Percentiles {
-  double p50 = std::numeric_limits<double>::quiet_NaN();
-  double p99 = std::numeric_limits<double>::quiet_NaN();
-  double max = std::numeric_limits<double>::quiet_NaN();
-};
-
-/// Fixed-bin latency histogram: 1 us bins on [0, 1 ms), 100 us bins on [1 ms, 100 ms), one
-/// overflow bin. Percentiles are the upper edge of the bin holding them (never above the exact
-/// maximum, which is tracked separately), so p50/p99 are conservative to the bin width.
-class LatencyHistogram {
- public:
-  static constexpr std::size_t kFineBins = 1000;   ///< 1 us each, [0, 1000) us
-  static constexpr std::size_t kCoarseBins = 990;  ///< 100 us each, [1000, 100000) us
-  static constexpr std::size_t kBins = kFineBins + kCoarseBins + 1;
-
-  /// Adds one value [us]; NaN is ignored, negatives count as 0. @note Real-time safe.
-  void add(double us) noexcept;
-  /// The q-quantile (0 < q <= 1) [us]; NaN when empty. @note Real-time safe.
-  [[nodiscard]] double percentile(double q) const noexcept;
-  [[nodiscard]] Percentiles summary() const noexcept;
-  [[nodiscard]] std::uint64_t count() const noexcept { return count_; }
-  [[nodiscard]] double max() const noexcept;
-
- private:
-  [[nodiscard]] static double upper_edge(std::size_t bin) noexcept;
-  std::array<std::uint64_t, kBins> bins_{};
-  std::uint64_t count_ = 0;
-  double max_ = 0.0;
-};
-
 /// Final statistics of a run (`run --json` prints the `loop` object from them).
 struct LoopStats {
   double period_us = 0.0;               ///< Ts [us]
@@ -129,54 +96,11 @@ struct LiveStatus {
   SupervisorState state = SupervisorState::kSafe;
   Fault fault = Fault::kNone;
   bool controlled = false;
-  mpc::DmcStatus dmc_status = mpc::DmcStatus::kUnconstrained;
+  std::uint8_t law_status = 0;  ///< CycleRecord::law_status of the last sample
   std::uint64_t overruns = 0;
   std::uint64_t telemetry_dropped = 0;
   double wake_late_max_us = 0.0;  ///< worst wake lateness so far [us]
   double compute_max_us = 0.0;    ///< worst compute time so far [us]
-};
-
-/// Single-writer sequence lock over a trivially copyable value stored in relaxed atomic words
-/// (no data race, no lock): the writer never waits; a reader retries while a write is in flight.
-template <class T>
-class SeqLock {
-  static_assert(std::is_trivially_copyable_v<T> && std::is_default_constructible_v<T>);
-  static constexpr std::size_t kWords = (sizeof(T) + sizeof(std::uint64_t) - 1) / 8;
-
- public:
-  /// @note Real-time safe: wait-free, one writer thread only.
-  void store(const T& value) noexcept {
-    std::array<std::uint64_t, kWords> w{};
-    std::memcpy(w.data(), &value, sizeof(T));
-    const std::uint64_t s = seq_.load(std::memory_order_relaxed);
-    seq_.store(s + 1, std::memory_order_relaxed);
-    std::atomic_thread_fence(std::memory_order_release);
-    for (std::size_t i = 0; i < kWords; ++i) words_[i].store(w[i], std::memory_order_relaxed);
-    seq_.store(s + 2, std::memory_order_release);
-  }
-
-  /// A consistent copy of the last stored value. Any number of readers. Lock-free, not
-  /// wait-free. @note Not for the real-time thread (it may retry).
-  [[nodiscard]] T load() const noexcept {
-    std::array<std::uint64_t, kWords> w{};
-    for (;;) {
-      const std::uint64_t s1 = seq_.load(std::memory_order_acquire);
-      if ((s1 & 1u) != 0) {
-        std::this_thread::yield();
-        continue;
-      }
-      for (std::size_t i = 0; i < kWords; ++i) w[i] = words_[i].load(std::memory_order_relaxed);
-      std::atomic_thread_fence(std::memory_order_acquire);
-      if (seq_.load(std::memory_order_relaxed) == s1) break;
-    }
-    T value;
-    std::memcpy(static_cast<void*>(&value), w.data(), sizeof(T));
-    return value;
-  }
-
- private:
-  std::atomic<std::uint64_t> seq_{0};
-  std::array<std::atomic<std::uint64_t>, kWords> words_{};
 };
 
 /// Instrumentation called on the loop thread right before the first cycle and right after the
@@ -196,9 +120,12 @@ struct RunOptions {
   /// duration_s (a plan of N samples runs N + 1).
   std::uint64_t cycles = 0;
   SensorContext sensors;  ///< see `sensor_context(cfg)`
-  /// The DAQ as a SimDaq, for the truth columns (nullptr on hardware). For a real-time run the
-  /// caller also calls `set_real_time(true)` on it, so its slow-read faults really sleep.
-  const hal::SimDaq* sim = nullptr;
+  /// The plant's truth for the records (the simulated rig's, through the application; nullptr
+  /// on hardware). It must outlive the loop. Its presence makes `theta_deg` the true angle.
+  const TruthProbe* truth = nullptr;
+  /// Receives every record on the telemetry writer's thread, after its CSV row (the metrics of
+  /// the run, for one); needs an output directory. It must outlive wait().
+  RecordSink* records = nullptr;
   TelemetryInfo telemetry;  ///< CSV header text (period_s is set from LoopParams)
   std::string telemetry_file = "telemetry.csv";        ///< inside the output directory
   std::string fault_report_file = "fault_report.txt";  ///< inside the output directory
@@ -215,14 +142,11 @@ struct RunOptions {
 /// `running`, `live_status`, `heartbeat` (any thread, any time). The rest: the owning thread.
 class RtLoop {
  public:
-  /// Allocates everything the loop uses and opens `<out_dir>/telemetry.csv` (no telemetry and
-  /// no fault report file when `out_dir` is empty).
+  /// A loop driven by `law`, which the caller owns and which must outlive the loop. Allocates
+  /// everything the loop uses and opens `<out_dir>/telemetry.csv` (no telemetry and no fault
+  /// report file when `out_dir` is empty).
   /// @throws std::invalid_argument naming the setting (`loop.period_ms`, `supervisor.*`, ...),
   /// std::runtime_error when the output files cannot be created.
-  RtLoop(hal::Daq& daq, mpc::Scheme& scheme, const config::LoopParams& loop,
-         const config::SupervisorParams& supervisor, const config::TelemetryParams& telemetry,
-         std::filesystem::path out_dir, RunOptions options = {});
-  /// Same, with the cycle driven by any law (identification's PlanLaw), which must outlive it.
   RtLoop(hal::Daq& daq, CycleLaw& law, const config::LoopParams& loop,
          const config::SupervisorParams& supervisor, const config::TelemetryParams& telemetry,
          std::filesystem::path out_dir, RunOptions options = {});
@@ -276,10 +200,6 @@ class RtLoop {
   [[nodiscard]] std::filesystem::path telemetry_path() const;
 
  private:
-  // Both public constructors: exactly one of scheme (wrapped in scheme_law_) and law is set.
-  RtLoop(hal::Daq& daq, mpc::Scheme* scheme, CycleLaw* law, const config::LoopParams& loop,
-         const config::SupervisorParams& supervisor, const config::TelemetryParams& telemetry,
-         std::filesystem::path out_dir, RunOptions options);
   void finish_setup();
   static void* thread_entry(void* self) noexcept;
   void thread_main() noexcept;
@@ -295,7 +215,6 @@ class RtLoop {
   double period_s_;
   std::uint64_t max_cycles_;  // 0 = unbounded
   std::unique_ptr<TelemetryWriter> telemetry_;
-  std::optional<SchemeLaw> scheme_law_;  // set when built from a scheme; before cycle_
   ControlCycle cycle_;
 
   std::atomic<bool> stop_{false};

@@ -13,29 +13,10 @@
 #include "flexctl/config/config.hpp"
 #include "flexctl/hal/daq.hpp"
 #include "flexctl/mpc/scheme.hpp"
+#include "flexctl/runtime/fault.hpp"
+#include "flexctl/runtime/law.hpp"
 
 namespace flexctl::runtime {
-
-/// Why the supervisor zeroed the outputs. The first fault latches; later ones are not recorded.
-enum class Fault : std::uint8_t {
-  kNone,
-  kSensorRail,        ///< an input ADC code sat at a rail (read returned IoStatus::kSaturated)
-  kSensorStuck,       ///< an input read the same value `stuck_samples` times in a row (see rule)
-  kNonFiniteInput,    ///< an input was NaN or infinite
-  kAngleLimit,        ///< |theta| > supervisor.theta_limit_deg
-  kVibrationLimit,    ///< |vibration signal| > supervisor.vibration_limit_v
-  kDaqReadError,      ///< the DAQ read failed
-  kDaqWriteError,     ///< the DAQ write failed (output state unknown)
-  kDaqTimeout,        ///< the DAQ did not answer within its budget
-  kOverrunBurst,      ///< `loop.overrun_burst` overruns in a row
-  kNonFiniteOutput,   ///< the controller produced a NaN or infinite move
-  kQpIterationBurst,  ///< `supervisor.qp_iteration_limit_burst` QP iteration limits in a row
-  kInternalError,     ///< an exception reached the loop wrapper
-  kTravelLimit,       ///< identification: |theta| > identification.travel_limit_deg
-};
-
-/// Name of a fault as used in telemetry, fault reports and JSON. @note Real-time safe.
-[[nodiscard]] std::string_view to_string(Fault f) noexcept;
 
 /// Supervisor state. SAFE: outputs 0 V, controller idle. ARMED: controller drives the outputs.
 /// FAULT: outputs 0 V, latched until the supervisor is destroyed (a new run builds a new one).
@@ -43,12 +24,6 @@ enum class SupervisorState : std::uint8_t { kSafe, kArmed, kFault };
 
 /// "safe", "armed", "fault". @note Real-time safe.
 [[nodiscard]] std::string_view to_string(SupervisorState s) noexcept;
-
-/// Input channels as the supervisor numbers them (the order of `mpc::Vec2` y).
-enum class InputChannel : std::int8_t { kNone = -1, kTheta = 0, kVibration = 1 };
-
-/// "theta", "vibration", "-". @note Real-time safe.
-[[nodiscard]] std::string_view to_string(InputChannel c) noexcept;
 
 /// What the supervisor needs to know about the sensors beyond `supervisor.*`.
 ///
@@ -70,16 +45,6 @@ struct SensorContext {
 /// channels are noisy on the comedi backend, and on the sim when `sim.noise.*` is at least half
 /// an ADC code of that channel (any positive noise with `daq.ideal`). @note Not real-time safe.
 [[nodiscard]] SensorContext sensor_context(const config::Config& cfg);
-
-/// Numbers behind a latched fault, for the fault report (sample and time are the cycle's).
-struct FaultInfo {
-  Fault fault = Fault::kNone;
-  InputChannel channel = InputChannel::kNone;               ///< input concerned, if any
-  double value = std::numeric_limits<double>::quiet_NaN();  ///< offending value [unit of limit]
-  double limit = std::numeric_limits<double>::quiet_NaN();  ///< limit it crossed
-  hal::IoStatus io = hal::IoStatus::kOk;                    ///< DAQ status, for DAQ faults
-  std::uint64_t count = 0;                                  ///< run length, for burst faults
-};
 
 /// The safety supervisor. Lifecycle: built in SAFE; `arm()` moves to ARMED when nothing is
 /// latched, `disarm()` back to SAFE; the first failed check latches FAULT for good. Checks run in
@@ -109,9 +74,9 @@ class Supervisor {
   /// kNone. @note Real-time safe.
   Fault check_inputs(hal::IoStatus read_status, const hal::DaqInputs& in, bool overrun) noexcept;
 
-  /// Checks the controller's outcome: a non-finite move, a burst of QP iteration limits, a
-  /// non-finite input reported by the controller. @note Real-time safe.
-  Fault check_control(mpc::DmcStatus status, const mpc::Vec2& u) noexcept;
+  /// Checks the law's outcome of an ARMED sample: a fault the law reports (latched as it
+  /// is), a non-finite output, a burst of solver iteration limits. @note Real-time safe.
+  Fault check_control(const LawOutcome& outcome, const mpc::Vec2& u) noexcept;
 
   /// Checks the DAQ write and remembers the applied outputs (they gate the noise-free stuck
   /// rule of the next sample). @note Real-time safe.

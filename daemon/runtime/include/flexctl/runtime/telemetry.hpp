@@ -18,7 +18,9 @@
 #include <string_view>
 
 #include "flexctl/config/config.hpp"
-#include "flexctl/runtime/cycle.hpp"
+#include "flexctl/runtime/record.hpp"
+#include "flexctl/runtime/record_sink.hpp"
+#include "flexctl/runtime/telemetry_csv.hpp"
 
 namespace flexctl::runtime {
 
@@ -26,24 +28,12 @@ namespace flexctl::runtime {
 struct TelemetryInfo {
   std::string title = "flexctl run";  ///< first comment line, e.g. "flexctl run MP (sim)"
   double period_s = 0.01;             ///< Ts [s]
-  bool theta_is_truth = false;        ///< `theta_deg` is the sim's true angle, else measured
+  bool theta_is_truth = false;        ///< `theta_deg` is the truth probe's angle, else measured
   std::string config_summary;         ///< free text; each line becomes "# config: <line>"
+  /// Names of the law's statuses for the `dmc_status` column (CycleLaw::status_names); empty
+  /// prints the index.
+  std::span<const std::string_view> law_status_names;
 };
-
-/// Longest CSV row `format_csv_row` writes, newline included [chars].
-inline constexpr std::size_t kMaxCsvRowChars = 512;
-
-/// The CSV header row (no newline): `sample,t_s,theta_deg,tip_mm,v_theta_v,v_oc_v,v_m_v,v_p_v,
-/// status,` then `v_m_cmd_v,v_p_cmd_v,theta_meas_deg,dmc_status,read_io,write_io,fault,overrun,
-/// wake_late_us,compute_us`. @note Real-time safe.
-[[nodiscard]] std::string_view csv_header_row() noexcept;
-
-/// Formats one record as a CSV row with newline into `buf` (at least kMaxCsvRowChars) and
-/// returns its length. Voltages in the `v_*_v` columns are at the actuator (after the
-/// amplifier) for outputs and in sensor volts for inputs; NaN prints as `nan`.
-/// @note Real-time safe (no allocation), but meant for the writer thread.
-std::size_t format_csv_row(const CycleRecord& rec, bool theta_is_truth,
-                           std::span<char> buf) noexcept;
 
 /// Counters of a telemetry writer.
 struct TelemetryStats {
@@ -58,13 +48,19 @@ struct TelemetryStats {
 /// preallocates the ring and, unless told otherwise, starts the writer thread; `try_push()` from
 /// one producer thread; `close()` (or the destructor) stops the writer, drains the ring, writes
 /// the trailer, flushes and closes the file. Exactly one thread may call try_push().
-class TelemetryWriter {
+///
+/// As a RecordSink, `push` is `try_push`. Records can also go on from the writer thread to a
+/// `downstream` sink (the application's metrics, for one): each record the writer took from the
+/// ring, after its row, in sample order, off the real-time thread.
+class TelemetryWriter final : public RecordSink {
  public:
+  /// `downstream`, when set, must outlive the writer's close().
   /// @throws std::runtime_error when the file cannot be opened, std::invalid_argument on a
   /// ring capacity below 1 (`telemetry.ring_capacity`).
   TelemetryWriter(const std::filesystem::path& file, const config::TelemetryParams& params,
-                  const TelemetryInfo& info, bool start_writer = true);
-  ~TelemetryWriter();
+                  const TelemetryInfo& info, bool start_writer = true,
+                  RecordSink* downstream = nullptr);
+  ~TelemetryWriter() override;
   TelemetryWriter(const TelemetryWriter&) = delete;
   TelemetryWriter& operator=(const TelemetryWriter&) = delete;
 
@@ -74,6 +70,8 @@ class TelemetryWriter {
   /// Copies the record into the ring; false (and a counted drop) when the ring is full.
   /// Never blocks, never allocates. @note Real-time safe.
   bool try_push(const CycleRecord& rec) noexcept;
+  /// try_push, its result dropped (a drop is counted). @note Real-time safe.
+  void push(const CycleRecord& rec) noexcept override { (void)try_push(rec); }
 
   /// Joins the writer, writes what is left in the ring and the trailer, flushes and closes.
   /// Idempotent. @throws std::runtime_error naming the file when a write failed (disk full...).
