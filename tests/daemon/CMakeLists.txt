@@ -90,3 +90,14 @@ flexctl_add_test(daemon_run_json_test
   SOURCES app/run_json_test.cpp
   LIBS flexctl::app
   LABELS unit)
+
+# The service's run slot as a state machine, without sockets.
+flexctl_add_test(daemon_run_slot_test
+  SOURCES app/run_slot_test.cpp
+  LIBS flexctl::app
+  LABELS unit)
+
+flexctl_add_test(daemon_rig_test
+  SOURCES app/rig_test.cpp
+  LIBS flexctl::app
+  LABELS unit)

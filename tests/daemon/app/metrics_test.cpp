@@ -10,6 +10,8 @@
 #include <stdexcept>
 #include <vector>
 
+#include "flexctl/runtime/record.hpp"
+
 namespace {
 
 using flexctl::app::compute_metrics;
@@ -133,6 +135,43 @@ TEST(MetricsTest, StreamingEqualsTheWholeTraceComputation) {
       EXPECT_EQ(m.motor_v_peak, vm);
     }
   }
+}
+
+// As a record sink the accumulator reads each record's truth and applied outputs: the metrics
+// of records are those of the same values pushed as samples, bit for bit, and a record without
+// truth (hardware, the trip of an internal error) is no sample at all.
+TEST(MetricsTest, RecordsAreSamplesOfTheirTruthAndRecordsWithoutTruthAreSkipped) {
+  constexpr std::size_t kN = 2001;
+  constexpr double kTs = 0.01;
+  MetricsAccumulator from_values(kTs, 45.0, kN);
+  MetricsAccumulator from_records(kTs, 45.0, kN);
+  for (std::size_t k = 0; k < kN; ++k) {
+    flexctl::runtime::CycleRecord rec;
+    rec.sample = k;
+    rec.t_s = static_cast<double>(k) * kTs;
+    rec.truth = {.theta_deg = 45.0 * (1.0 - std::exp(-rec.t_s)),
+                 .tip_mm = std::exp(-0.3 * rec.t_s) * std::sin(12.0 * rec.t_s)};
+    rec.u_applied = {3.0 * std::sin(rec.t_s), 50.0 * std::cos(rec.t_s)};
+    from_values.push(rec.t_s, rec.truth.theta_deg, rec.truth.tip_mm, rec.u_applied[0],
+                     rec.u_applied[1]);
+    flexctl::runtime::RecordSink& sink = from_records;
+    sink.push(rec);
+    if (k == kN / 2) {
+      flexctl::runtime::CycleRecord no_truth = rec;  // NaN truth, as on hardware
+      no_truth.truth = {};
+      no_truth.u_applied = {1e6, 1e6};  // would set the peaks if it counted
+      sink.push(no_truth);
+    }
+  }
+  const RunMetrics a = from_values.finish();
+  const RunMetrics b = from_records.finish();
+  EXPECT_EQ(a.tip_max_14_15_mm, b.tip_max_14_15_mm);
+  EXPECT_EQ(a.theta_final_deg, b.theta_final_deg);
+  EXPECT_EQ(a.motor_v_peak, b.motor_v_peak);
+  EXPECT_EQ(a.pzt_v_peak, b.pzt_v_peak);
+  EXPECT_EQ(a.damping_ratio_pct, b.damping_ratio_pct);
+  EXPECT_EQ(a.rotation_time_s, b.rotation_time_s);
+  EXPECT_LT(b.motor_v_peak, 10.0);
 }
 
 // Forward-backward filtering squares the magnitude of the bilinear Butterworth low-pass,

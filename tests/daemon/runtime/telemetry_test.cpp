@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <fstream>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "flexctl/version.hpp"
@@ -74,6 +75,32 @@ TEST(TelemetryTest, NRecordsInNRowsOutInOrderWithoutGaps) {
   EXPECT_TRUE(csv.has_comment("# config: loop.period_ms: 10"));
   EXPECT_TRUE(csv.has_comment("# config: supervisor.theta_limit_deg: 120"));
   EXPECT_EQ(csv.trailer, "# dropped 0 records");
+}
+
+// A sink downstream of the writer gets every record the writer took from the ring, in sample
+// order, on the writer's thread (not the pushing one).
+TEST(TelemetryTest, ADownstreamSinkGetsEveryRecordInOrderOffThePushingThread) {
+  class Collect final : public RecordSink {
+   public:
+    void push(const CycleRecord& rec) noexcept override {
+      samples.push_back(rec.sample);
+      off_thread = off_thread && std::this_thread::get_id() != pusher;
+    }
+    std::vector<std::uint64_t> samples;
+    std::thread::id pusher = std::this_thread::get_id();
+    bool off_thread = true;
+  } collect;
+  collect.samples.reserve(5000);
+  constexpr std::uint64_t kN = 5000;
+  TelemetryWriter w(temp_file("downstream.csv"), config::TelemetryParams{}, TelemetryInfo{}, true,
+                    &collect);
+  RecordSink& as_sink = w;  // the cycle sees the writer through the interface
+  for (std::uint64_t k = 0; k < kN; ++k) as_sink.push(record(k));
+  w.close();
+  ASSERT_EQ(collect.samples.size(), kN);
+  for (std::uint64_t k = 0; k < kN; ++k) ASSERT_EQ(collect.samples[k], k);
+  EXPECT_TRUE(collect.off_thread);
+  EXPECT_EQ(w.stats().written, kN);
 }
 
 TEST(TelemetryTest, FullRingCountsDropsAndTheTrailerReportsThem) {
