@@ -115,7 +115,9 @@ const ConfigField kConfigFields[] = {
     REAL(plant.modal_damping, "", "zeta_i on every mode", closed(0.0, 1.0)),
     ENUM(plant.damping_model, "which omega_i enters H_ii = 2 zeta_i m_ii omega_i",
          kDampingModelNames),
-    ENUM(plant.mode_normalisation, "scaling of the mode shapes (physics does not depend on it)",
+    ENUM(plant.mode_normalisation,
+         "scaling of the mode shapes, phi_i(L) = 1 or rho A int phi_i^2 = 1 (physics does not "
+         "depend on it)",
          kNormalisationNames),
     REAL(plant.pzt.d31_m_per_v, "m / V", "d31 of the PZT films", kPositive),
     REAL(plant.pzt.youngs_modulus_pa, "Pa", "E_c of the PZT films", kPositive),

@@ -189,9 +189,10 @@ BeamModel::BeamModel(const PlantParams& params) : params_(params) {
       p.beam.youngs_modulus_pa * p.beam.width_m * std::pow(p.beam.thickness_m, 3) / 12.0;
   const double tb = p.beam.thickness_m;
 
-  // Classical shapes have int_0^L phi^2 = L; unit modal mass divides by sqrt(rho A L).
+  // Classical shapes have phi(L) = 2 and int_0^L phi^2 = L: unit tip halves them, unit modal
+  // mass divides by sqrt(rho A L).
   const double scale =
-      p.mode_normalisation == ModeNormalisation::kUnitMass ? 1.0 / std::sqrt(rho_a * L) : 1.0;
+      p.mode_normalisation == ModeNormalisation::kUnitMass ? 1.0 / std::sqrt(rho_a * L) : 0.5;
   std::vector<ClampedFreeMode> modes;
   modes.reserve(static_cast<std::size_t>(N));
   for (int i = 1; i <= N; ++i) modes.emplace_back(i, L, scale);

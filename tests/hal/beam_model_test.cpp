@@ -198,11 +198,16 @@ TEST(GaussLegendre, IsExactToDegreeTwoNMinusOne) {
   EXPECT_THROW((void)gauss_legendre(0), std::invalid_argument);
 }
 
-// Quadrature converged: the model's integrals over [0, L] against the closed forms
-// int phi_i phi_j = L d_ij, int phi_i'' phi_j'' = beta^4 L d_ij, int r phi_i = 2 (-1)^(i+1)/beta^2.
+// Unit tip: phi_i = c x (the classical form), c = 1/2, so that phi_i(L) = 1.
+constexpr double kUnitTipScale = 0.5;
+
+// Quadrature converged: the model's integrals over [0, L] against the closed forms of the
+// classical shapes scaled by c: int phi_i phi_j = c^2 L d_ij, int phi_i'' phi_j'' = c^2 beta^4 L
+// d_ij, int r phi_i = c 2 (-1)^(i+1) / beta^2.
 TEST(BeamModel, BeamIntegralsMatchClosedFormsForTenModes) {
   const PlantParams p = bare_beam(10);
   const BeamModel model(p);
+  const double c = kUnitTipScale;
   const double L = p.beam.length_m;
   const double rho_a = p.beam.density_kg_m3 * p.beam.width_m * p.beam.thickness_m;
   const double ei =
@@ -213,9 +218,9 @@ TEST(BeamModel, BeamIntegralsMatchClosedFormsForTenModes) {
   for (int i = 1; i <= 10; ++i) {
     const double beta = clamped_free_root(i) / L;
     const double sign = (i % 2 == 1) ? 1.0 : -1.0;
-    m_ref(i, i) = rho_a * L;
-    m_ref(0, i) = m_ref(i, 0) = rho_a * sign * 2.0 / (beta * beta);
-    k_ref(i, i) = ei * std::pow(beta, 4) * L;
+    m_ref(i, i) = c * c * rho_a * L;
+    m_ref(0, i) = m_ref(i, 0) = c * rho_a * sign * 2.0 / (beta * beta);
+    k_ref(i, i) = c * c * ei * std::pow(beta, 4) * L;
   }
   EXPECT_TRUE(near_relative(model.mass(), m_ref, kQuadratureTol));
   // Relative to each diagonal: the stiffness diagonal spans five decades.
@@ -236,7 +241,7 @@ TEST(BeamModel, PztPatchIntegralsAreConverged) {
   const double c = p.pzt.youngs_modulus_pa * p.pzt.width_m * p.pzt.thickness_m * tb * tb / 4.0;
   const GaussLegendreRule rule = gauss_legendre(60);
   std::vector<ClampedFreeMode> modes;
-  for (int i = 1; i <= 10; ++i) modes.emplace_back(i, p.beam.length_m);
+  for (int i = 1; i <= 10; ++i) modes.emplace_back(i, p.beam.length_m, kUnitTipScale);
   Eigen::MatrixXd kp = Eigen::MatrixXd::Zero(10, 10);
   for (const PztSite& s : p.pzt.sites) {
     const int panels = 4;
@@ -451,7 +456,7 @@ TEST(BeamModel, SensorRowsFollowTheirDefinitions) {
   const BeamModel b(sg);
   const double tb = pv.beam.thickness_m;
   for (int i = 1; i <= 4; ++i) {
-    const ClampedFreeMode m(i, pv.beam.length_m);
+    const ClampedFreeMode m(i, pv.beam.length_m, kUnitTipScale);
     const double wv = pv.pvdf.d31_m_per_v * pv.pvdf.youngs_modulus_pa * pv.pvdf.width_m * tb /
                       (2.0 * pv.pvdf.capacitance_f) *
                       (m.value(pv.pvdf.end_m, 1) - m.value(pv.pvdf.start_m, 1));
@@ -461,6 +466,8 @@ TEST(BeamModel, SensorRowsFollowTheirDefinitions) {
                          g.bridge_excitation_v * g.amplifier_gain;
     EXPECT_NEAR(b.vibration_coefficients()(i - 1), gauge, 1e-14 * std::abs(gauge));
     EXPECT_DOUBLE_EQ(a.tip_mode_values()(i - 1), m.value(pv.beam.length_m, 0));
+    // unit_tip means what it says.
+    EXPECT_NEAR(a.tip_mode_values()(i - 1), 1.0, kBcTol) << "phi_" << i << "(L)";
   }
   EXPECT_EQ(a.C()(kThetaOutput, 0), pv.potentiometer.gain_v_per_rad);
   EXPECT_EQ(a.force_matrix()(0, kMotorInput), pv.hub.torque_constant_nm_per_v);
