@@ -1,26 +1,29 @@
 # lab-rig (the default preset): the physical rig of section 5 of Hassan, Dubay, Li and Wang,
-# Mechatronics 17 (2007) 311-323, as DESIGN.md sections 2 and 7 describe it. Backend sim runs it
-# against the simulated rig (hardware in the loop without hardware); the lab PC's
-# /etc/flexctl/flexctl.yaml selects comedi. Where the values come from:
-# - plant: Tables 1-3 are the struct defaults and are not repeated here. The vibration CV comes
-#   from a foil strain gauge near the root instead of the paper's PVDF film: station 0.05 m,
-#   gauge factor 2.1, 5 V excitation, quarter bridge (0.25), instrumentation amplifier gain 2000.
+# Mechatronics 17 (2007) 311-323: a model of the experiment's hardware, tuned by us, not fitted
+# to the paper's Table 5 (README, "How close to the paper"). Backend sim runs it against the
+# simulated rig (hardware in the loop without hardware); the lab PC's /etc/flexctl/flexctl.yaml
+# selects comedi. Where the values come from:
+# - plant: Tables 1-3 are the struct defaults and are not repeated here; Eq. 9 with the bare
+#   beam's cantilever omega_i as in paper-simulation. The vibration CV comes from a foil strain
+#   gauge near the root instead of the paper's PVDF film: station 0.05 m, gauge factor 2.1, 5 V
+#   excitation, quarter bridge (0.25), instrumentation amplifier gain 2000.
 # - DAQ: 16 bits on +-10 V on all four channels (potentiometer AI 0, strain AI 1, motor AO 0,
 #   PZT AO 1); motor amplifier 2.4 V/V limited to +-24 V and PZT amplifier 20 V/V limited to
-#   +-200 V (DESIGN.md section 7); sensor noise 0.5 mV rms on both inputs, seed 42.
+#   +-200 V; sensor noise 0.5 mV rms on both inputs, seed 42.
 # - controller: the experiment's horizons P = 30 / 15 and nu = 3 / 2 (paper, section 5); Ts,
-#   sub-step, setpoint, PDT and model length as in paper-simulation (DESIGN.md section 3); the
-#   vibration weight and the motor move suppression are tuned for the strain gauge (see the
-#   controller section). The correction is the input-disturbance observer, which holds the angle
-#   under a constant motor-side disturbance where the paper's bias leaves an offset. Constraints are on: per-sample rate limits equal to
-#   the amplifier limits, soft joint limits -10..100 deg and a soft vibration limit of 9 V, inside
-#   the supervisor's trip levels (120 deg, 9.5 V).
+#   sub-step, setpoint, PDT and model length as in paper-simulation; the vibration weight and
+#   the motor move suppression are tuned for the strain gauge (see the controller section). The
+#   correction is the input-disturbance observer, which holds the angle under a constant
+#   motor-side disturbance where the paper's bias leaves an offset. Constraints are on:
+#   per-sample rate limits equal to the amplifier limits, soft joint limits -10..100 deg and a
+#   soft vibration limit of 9 V, inside the supervisor's trip levels (120 deg, 9.5 V).
 # - supervisor and identification: the struct defaults.
 # `flexctl config show` prints every key with its unit.
 preset: lab-rig
 rig_name: lab-rig
 
 plant:
+  damping_model: cantilever
   strain_gauge:
     station_m: 0.05
     gauge_factor: 2.1

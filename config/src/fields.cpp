@@ -27,7 +27,8 @@ constexpr IntRange at_least(std::int64_t lo) { return {lo, std::numeric_limits<i
 constexpr std::string_view kSchemeNames[] = {"NC", "MC", "PC", "MP", "MIMO"};
 constexpr std::string_view kPdtShapeNames[] = {"first_order", "critically_damped"};
 constexpr std::string_view kCorrectionNames[] = {"bias", "slope", "observer"};
-constexpr std::string_view kDampingModelNames[] = {"cantilever", "coupled"};
+constexpr std::string_view kDampingModelNames[] = {"cantilever", "cantilever_with_films",
+                                                   "coupled"};
 constexpr std::string_view kNormalisationNames[] = {"unit_tip", "unit_mass"};
 constexpr std::string_view kStiffnessNames[] = {"full", "diagonal"};
 constexpr std::string_view kSensorNames[] = {"pvdf", "strain_gauge"};
@@ -113,7 +114,9 @@ const ConfigField kConfigFields[] = {
     REAL(plant.potentiometer.gain_v_per_rad, "V / rad", "k_theta, potentiometer gain", kPositive),
     INT(plant.modes, "", "N, assumed modes", ints(1, 10)),
     REAL(plant.modal_damping, "", "zeta_i on every mode", closed(0.0, 1.0)),
-    ENUM(plant.damping_model, "which omega_i enters H_ii = 2 zeta_i m_ii omega_i",
+    ENUM(plant.damping_model,
+         "which omega_i enters H_ii = 2 zeta_i m_ii omega_i: the bare cantilever's (Eq. 9), the "
+         "cantilever's with the PZT films' stiffness, or zeta on the coupled hub-beam modes",
          kDampingModelNames),
     ENUM(plant.mode_normalisation,
          "scaling of the mode shapes, phi_i(L) = 1 or rho A int phi_i^2 = 1 (physics does not "

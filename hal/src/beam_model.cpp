@@ -63,7 +63,9 @@ void validate(const PlantParams& p) {
     fail("plant.modes", p.modes, "must be in 1.." + std::to_string(kMaxModes));
   }
   require_non_negative("plant.modal_damping", p.modal_damping);
-  if (p.damping_model != DampingModel::kCantilever && p.damping_model != DampingModel::kCoupled) {
+  if (p.damping_model != DampingModel::kCantilever &&
+      p.damping_model != DampingModel::kCantileverWithFilms &&
+      p.damping_model != DampingModel::kCoupled) {
     fail("plant.damping_model", static_cast<double>(p.damping_model), "is not a known model");
   }
   if (p.mode_normalisation != ModeNormalisation::kUnitTip &&
@@ -233,6 +235,10 @@ BeamModel::BeamModel(const PlantParams& params) : params_(params) {
   }
   K_ = Eigen::MatrixXd::Zero(n, n);
   K_.bottomRightCorner(N, N) = Ks + KP_;
+  // The bare cantilever's omega_i^2 = Ks_ii / M_ii (Eq. 8 over Eq. 7, no films): exactly
+  // (beta_i L)^4 EI / (rho A L^4) in any normalisation, since both scale with phi^2.
+  cantilever_omega_ =
+      Ks.diagonal().cwiseQuotient(M_.bottomRightCorner(N, N).diagonal()).cwiseSqrt();
 
   // Generalised forces (Eq. 17): motor torque on theta, the films on the elastic coordinates.
   F_ = Eigen::MatrixXd::Zero(n, 2);
@@ -244,8 +250,14 @@ BeamModel::BeamModel(const PlantParams& params) : params_(params) {
   H_(0, 0) = p.hub.viscous_friction_nm_s_per_rad;
   const double zeta = p.modal_damping;
   if (p.damping_model == DampingModel::kCantilever) {
-    // omega_i = sqrt(K_ii / M_ii) with K the beam's total (beam + films) stiffness: the diagonal
-    // estimate of the cantilever with its patches bonded. H_ii = 2 zeta M_ii omega_i.
+    // Eq. 9 as printed: H_ii = 2 zeta_i m_ii omega_i with omega_i the bare beam's cantilever
+    // frequency, the "system's natural frequencies" of the model of Eq. 6, which has no films.
+    for (Eigen::Index i = 1; i < n; ++i) {
+      H_(i, i) = 2.0 * zeta * M_(i, i) * cantilever_omega_(i - 1);
+    }
+  } else if (p.damping_model == DampingModel::kCantileverWithFilms) {
+    // omega_i = sqrt(K_ii / M_ii) with K the beam's total (beam + films) stiffness of Eq. 16:
+    // the diagonal estimate of the cantilever with its patches bonded.
     for (Eigen::Index i = 1; i < n; ++i) H_(i, i) = 2.0 * zeta * std::sqrt(K_(i, i) * M_(i, i));
   } else {
     // Modal damping of the coupled modes: with V the M-orthonormal elastic mode vectors,
@@ -308,9 +320,7 @@ BeamModel::BeamModel(const PlantParams& params) : params_(params) {
 std::vector<double> BeamModel::cantilever_frequencies_hz() const {
   std::vector<double> f;
   f.reserve(static_cast<std::size_t>(params_.modes));
-  for (Eigen::Index i = 1; i < M_.rows(); ++i) {
-    f.push_back(std::sqrt(K_(i, i) / M_(i, i)) / (2.0 * std::numbers::pi));
-  }
+  for (const double w : cantilever_omega_) f.push_back(w / (2.0 * std::numbers::pi));
   return f;
 }
 

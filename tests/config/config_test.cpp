@@ -66,7 +66,8 @@ TEST(ConfigPresets, EveryFileStartsWithACommentBlockNamingItsSources) {
     constexpr std::size_t kMinCommentLines = 5;  // sources of the plant, DAQ and controller
     EXPECT_GE(comment_lines, kMinCommentLines);
     EXPECT_NE(text.find("Hassan"), std::string_view::npos);
-    EXPECT_NE(text.find("DESIGN.md"), std::string_view::npos);
+    // The free choices are explained in the repository's own README, which the block names.
+    EXPECT_NE(text.find("README"), std::string_view::npos);
   }
 }
 
@@ -715,7 +716,8 @@ TEST(ConfigKeys, EnumNamesAreTheDocumentedSpellings) {
   EXPECT_THAT(names_of("controller.scheme"), ElementsAre("NC", "MC", "PC", "MP", "MIMO"));
   EXPECT_THAT(names_of("controller.pdt.shape"), ElementsAre("first_order", "critically_damped"));
   EXPECT_THAT(names_of("controller.correction"), ElementsAre("bias", "slope", "observer"));
-  EXPECT_THAT(names_of("plant.damping_model"), ElementsAre("cantilever", "coupled"));
+  EXPECT_THAT(names_of("plant.damping_model"),
+              ElementsAre("cantilever", "cantilever_with_films", "coupled"));
   EXPECT_THAT(names_of("plant.mode_normalisation"), ElementsAre("unit_tip", "unit_mass"));
   EXPECT_THAT(names_of("plant.pzt.stiffness"), ElementsAre("full", "diagonal"));
   EXPECT_THAT(names_of("plant.vibration_sensor"), ElementsAre("pvdf", "strain_gauge"));

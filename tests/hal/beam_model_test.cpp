@@ -346,7 +346,8 @@ TEST(HubBeamFrequencyEquation, LimitsArePinnedFreeAndClampedFree) {
 
 // Same physics in both normalisations: frequencies, step responses, static gains.
 TEST(BeamModel, ResultsDoNotDependOnTheModeNormalisation) {
-  for (const DampingModel dm : {DampingModel::kCantilever, DampingModel::kCoupled}) {
+  for (const DampingModel dm :
+       {DampingModel::kCantilever, DampingModel::kCantileverWithFilms, DampingModel::kCoupled}) {
     for (const VibrationSensor sensor : {VibrationSensor::kPvdf, VibrationSensor::kStrainGauge}) {
       PlantParams p = paper_plant();
       p.damping_model = dm;
@@ -393,7 +394,8 @@ TEST(BeamModel, ResultsDoNotDependOnTheModeNormalisation) {
 
 // theta = (k_u / B_m)(t - M_00 / B_m) once the beam transients have died out.
 TEST(BeamModel, MotorStepRampsAtKthetaKuOverBmAfterTheLagM00OverBm) {
-  for (const DampingModel dm : {DampingModel::kCantilever, DampingModel::kCoupled}) {
+  for (const DampingModel dm :
+       {DampingModel::kCantilever, DampingModel::kCantileverWithFilms, DampingModel::kCoupled}) {
     PlantParams p = paper_plant();
     p.damping_model = dm;
     const BeamModel model(p);
@@ -498,16 +500,66 @@ TEST(BeamModel, CoupledDampingModelGivesZetaOnEveryCoupledMode) {
   EXPECT_GT(std::abs(with_bm.damping()(1, 2)), 1e-6);
 }
 
-TEST(BeamModel, CantileverDampingIsTwoZetaMiiOmegaI) {
-  const PlantParams p = paper_plant();
-  const BeamModel model(p);
-  const auto f = model.cantilever_frequencies_hz();
-  EXPECT_EQ(model.damping()(0, 0), p.hub.viscous_friction_nm_s_per_rad);
-  for (int i = 1; i <= p.modes; ++i) {
-    const double expected = 2.0 * p.modal_damping * model.mass()(i, i) * 2.0 * std::numbers::pi *
-                            f[static_cast<std::size_t>(i - 1)];
-    EXPECT_NEAR(model.damping()(i, i), expected, 1e-14 * expected);
+// Eq. 9 as printed: H_ii = 2 zeta m_ii omega_i with the bare cantilever's omega_i. In closed
+// form, from the reference roots above (not the model's root finder or quadrature): with
+// phi_i = c x the classical shape, m_ii = c^2 rho A L and omega_i = (beta_i L)^2 / L^2
+// sqrt(EI / (rho A)), so H_ii = 2 zeta c^2 rho A L (beta_i L)^2 / L^2 sqrt(EI / (rho A)), in
+// either normalisation (c = 1/2 for unit tip, 1 / sqrt(rho A L) for unit mass). The films add
+// stiffness but no mass, so they must not change it.
+TEST(BeamModel, CantileverDampingUsesTheBareBeamOmegaInClosedForm) {
+  for (const ModeNormalisation norm : {ModeNormalisation::kUnitTip, ModeNormalisation::kUnitMass}) {
+    PlantParams p = paper_plant();
+    p.mode_normalisation = norm;
+    p.modes = 6;
+    ASSERT_EQ(p.damping_model, DampingModel::kCantilever);  // the default is Eq. 9 as printed
+    const BeamModel model(p);
+    const BeamParams& b = p.beam;
+    const double L = b.length_m;
+    const double rho_a = b.density_kg_m3 * b.width_m * b.thickness_m;
+    const double ei = b.youngs_modulus_pa * b.width_m * std::pow(b.thickness_m, 3) / 12.0;
+    const double c2 =
+        norm == ModeNormalisation::kUnitTip ? kUnitTipScale * kUnitTipScale : 1.0 / (rho_a * L);
+    EXPECT_EQ(model.damping()(0, 0), p.hub.viscous_friction_nm_s_per_rad);
+    const auto f = model.cantilever_frequencies_hz();
+    for (int i = 1; i <= p.modes; ++i) {
+      const double bl = kClampedFreeRoots[static_cast<std::size_t>(i - 1)];
+      const double omega = bl * bl / (L * L) * std::sqrt(ei / rho_a);
+      const double expected = 2.0 * p.modal_damping * c2 * rho_a * L * omega;
+      // The quadrature of m_ii and Ks_ii is converged to kQuadratureTol (test above).
+      EXPECT_NEAR(model.damping()(i, i), expected, kQuadratureTol * expected) << "mode " << i;
+      EXPECT_NEAR(2.0 * std::numbers::pi * f[static_cast<std::size_t>(i - 1)], omega,
+                  kQuadratureTol * omega)
+          << "mode " << i;
+      for (int j = 0; j <= p.modes; ++j) {
+        if (j != i) {
+          EXPECT_EQ(model.damping()(i, j), 0.0) << i << "," << j;
+        }
+      }
+    }
+    PlantParams bare = p;
+    bare.pzt.sites.clear();
+    EXPECT_TRUE(near_relative(model.damping(), BeamModel(bare).damping(), 1e-15));
   }
+}
+
+// cantilever_with_films: the film-stiffened diagonal estimate sqrt((Ks + K_P)_ii / M_ii), which
+// is stiffer than the bare beam on every mode the films bend (all of them here).
+TEST(BeamModel, CantileverWithFilmsUsesTheTotalStiffnessDiagonal) {
+  PlantParams p = paper_plant();
+  p.damping_model = DampingModel::kCantileverWithFilms;
+  const BeamModel films(p);
+  p.damping_model = DampingModel::kCantilever;
+  const BeamModel bare(p);
+  for (int i = 1; i <= p.modes; ++i) {
+    const double expected =
+        2.0 * p.modal_damping * std::sqrt(films.stiffness()(i, i) * films.mass()(i, i));
+    EXPECT_NEAR(films.damping()(i, i), expected, 1e-14 * expected) << "mode " << i;
+    EXPECT_GT(films.damping()(i, i), bare.damping()(i, i) * (1.0 + 1e-3)) << "mode " << i;
+  }
+  // Only H differs: the mass, stiffness and force are the same plant.
+  EXPECT_EQ(films.mass(), bare.mass());
+  EXPECT_EQ(films.stiffness(), bare.stiffness());
+  EXPECT_EQ(films.force_matrix(), bare.force_matrix());
 }
 
 void expect_invalid(const PlantParams& p, const std::string& key, const std::string& value) {

@@ -328,8 +328,8 @@ TEST_F(AnalysisTest, ObserverAddsOnlyItsEstimatorPolesToTheNominalSpectrumOfExac
 }
 
 TEST_F(AnalysisTest, PaperSimulationDefaultsAreStable) {
-  // Spectral radii of the nominal loops (DESIGN.md section 3 defaults): NC 0.99883, MC 0.99504,
-  // PC 0.99922, MP 0.99674, MIMO 0.99600.
+  // Spectral radii of the nominal loops (paper-simulation defaults): NC 0.99890, MC 0.99504,
+  // PC 0.99929, MP 0.99676, MIMO 0.99600.
   for (const SchemeKind kind : kAllSchemes) {
     const AnalysisResult& a = defaults(kind);
     EXPECT_TRUE(a.stable) << to_string(kind) << " radius " << a.spectral_radius;
@@ -340,7 +340,7 @@ TEST_F(AnalysisTest, PaperSimulationDefaultsAreStable) {
     EXPECT_LE(a.vibration->damping_pct, a.dominant_vibration->damping_pct);
   }
   // PC adds no damping to the first beam mode: the PZT loop sees the motor's action as a step
-  // output disturbance, and the 1.67 Hz pole ends up less damped (0.75 %) than under NC (1.11 %).
+  // output disturbance, and the 1.67 Hz pole ends up less damped (0.68 %) than under NC (1.04 %).
   EXPECT_LT(defaults(SchemeKind::kPC).dominant_vibration->damping_pct,
             defaults(SchemeKind::kNC).dominant_vibration->damping_pct);
 }
@@ -357,19 +357,19 @@ std::vector<UnstableCase> unstable_cases() {
   std::vector<UnstableCase> v;
   ControllerParams p = params_for(SchemeKind::kMP);
   p.move_horizon.motor = 1;
-  v.push_back({"MP motor move horizon 1", p, 1.005529, 3000});
+  v.push_back({"MP motor move horizon 1", p, 1.005537, 3000});
   p = params_for(SchemeKind::kMP);
   p.move_suppression.motor = 1.0;
-  v.push_back({"MP rho_m 1", p, 1.002079, 3000});
+  v.push_back({"MP rho_m 1", p, 1.002086, 3000});
   p = params_for(SchemeKind::kMP);
   p.move_suppression.pzt = 0.001;
-  v.push_back({"MP rho_p 0.001", p, 1.003943, 3000});
+  v.push_back({"MP rho_p 0.001", p, 1.004078, 3000});
   p = params_for(SchemeKind::kMP);
   p.prediction_horizon.vibration = 4;
-  v.push_back({"MP vibration horizon 4", p, 1.386254, 200});
+  v.push_back({"MP vibration horizon 4", p, 1.386042, 200});
   p = params_for(SchemeKind::kPC);
   p.pdt.theta_tau_s = 0.0;
-  v.push_back({"PC without PDT (tau 0)", p, 1.010443, 3000});
+  v.push_back({"PC without PDT (tau 0)", p, 1.010502, 3000});
   return v;
 }
 

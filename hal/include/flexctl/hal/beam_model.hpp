@@ -57,7 +57,8 @@ class BeamModel {
   /// Row giving the elastic tip deflection w(L) [m] from x, 1 x n.
   [[nodiscard]] const Eigen::RowVectorXd& tip_row() const noexcept { return tip_row_; }
 
-  /// Cantilever (clamped-free) frequencies sqrt(K_ii / M_ii) / 2 pi, N [Hz].
+  /// Bare-beam cantilever (clamped-free) frequencies sqrt(Ks_ii / M_ii) / 2 pi, Ks the Eq. 8
+  /// beam stiffness without the PZT films: the omega_i of Eq. 9 (damping_model cantilever), N [Hz].
   [[nodiscard]] std::vector<double> cantilever_frequencies_hz() const;
   /// Undamped coupled hub-beam frequencies of (M, K) without the rigid mode, N [Hz], ascending.
   [[nodiscard]] std::vector<double> coupled_frequencies_hz() const;
@@ -66,6 +67,7 @@ class BeamModel {
   PlantParams params_;
   Eigen::MatrixXd M_, K_, H_, KP_, F_, A_, B_, C_;
   Eigen::VectorXd Wv_, tip_;
+  Eigen::VectorXd cantilever_omega_;  // sqrt(Ks_ii / M_ii), N [rad / s]
   Eigen::RowVectorXd tip_row_;
 };
 

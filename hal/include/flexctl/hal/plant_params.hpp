@@ -86,8 +86,14 @@ enum class VibrationSensor : std::uint8_t { kPvdf, kStrainGauge };
 
 /// Which omega_i enters H_ii = 2 zeta_i m_ii omega_i (Eq. 9).
 enum class DampingModel : std::uint8_t {
-  kCantilever,  ///< omega_i = sqrt(K_ii / M_ii) of the clamped-free beam (baseline)
-  kCoupled,     ///< modal damping of the coupled hub-beam modes (zeta on each coupled mode)
+  /// omega_i = sqrt(Ks_ii / M_ii) of the bare clamped-free beam, Ks the Eq. 8 stiffness without
+  /// the PZT films (the paper's Eq. 9; baseline of both presets).
+  kCantilever,
+  /// omega_i = sqrt((Ks + K_P)_ii / M_ii): the diagonal estimate of the cantilever with its PZT
+  /// films bonded (Eq. 16 stiffness); 7 % higher on mode 1 (1.66 Hz for 1.55 Hz) of the paper's
+  /// beam.
+  kCantileverWithFilms,
+  kCoupled,  ///< modal damping of the coupled hub-beam modes (zeta on each coupled mode)
 };
 
 /// Scaling of the clamped-free mode shapes. Physics must not depend on it (tested).
