@@ -39,7 +39,7 @@ namespace flexctl::hal {
 struct SimDaqOptions {
   /// Advance each period in one lifted step (SimPlant::step_period) instead of sub-step by
   /// sub-step: the same plant up to round-off, at about a quarter of the work. Off only to
-  /// reproduce, bit for bit, data written by sub-stepping (the paper golden test).
+  /// compare with sub-stepping bit for bit (tests).
   bool lift_periods = true;
 };
 
