@@ -303,7 +303,8 @@ def at_or_after(t, mark):
 
 
 def damping_pct(t, tip, t_end):
-    sos = scipy.signal.butter(LOWPASS_ORDER, LOWPASS_HZ, fs=1.0 / (t[1] - t[0]), output="sos")
+    fs = 1.0 / (t[1] - t[0])
+    sos = scipy.signal.butter(LOWPASS_ORDER, LOWPASS_HZ, fs=fs, output="sos")
     y = scipy.signal.sosfiltfilt(sos, tip)
     inside = t <= t_end + 1e-9
     y, tw = y[inside], t[inside]
@@ -312,14 +313,14 @@ def damping_pct(t, tip, t_end):
     if len(ext) < 2:
         return None
     e, te = y[ext], tw[ext]
-    amp, half = np.abs(np.diff(e)), np.diff(te)
+    amp, half = np.abs(np.diff(e)), np.diff(ext)  # half cycles: amplitude, length [samples]
     start = int(np.argmax(np.abs(e)))
     tail = amp[at_or_after(te[1:], tw[-1] - 1.0)]
     floor = max(FLOOR_FACTOR * float(np.median(tail)) if tail.size else 0.0,
                 FLOOR_RELATIVE * float(np.max(amp[start:])) if amp.size > start else 0.0)
     kept = []
     for k in range(start, len(amp)):
-        if not (amp[k] > floor) or half[k] < 0.5 / LOWPASS_HZ:
+        if not (amp[k] > floor) or half[k] < fs / (2.0 * LOWPASS_HZ):
             break
         kept.append(amp[k])
     if len(kept) < MIN_HALF_CYCLES:
@@ -341,7 +342,7 @@ def metrics(grid):
     win = at_or_after(t, 14.0) & end15
     tip14 = float(np.max(np.abs(tip[win]))) if t[-1] >= 15.0 - 1e-9 else None
     after = None
-    if t98 is not None and t98 < 15.0 - 1e-9:
+    if tip14 is not None and t98 is not None and t98 <= 15.0 + 1e-9:
         after = float(np.max(np.abs(tip[at_or_after(t, t98) & end15])))
     last = at_or_after(t, t[-1] - 1.0)
     return dict(tip_max_14_15_mm=tip14, tip_max_after_rotation_mm=after,

@@ -157,7 +157,7 @@ int cmd_run(const config::Config& cfg, const RunCommandOptions& opt) {
           j.null();
         }
       };
-      j.key("tip_max_14_15_mm").value(metrics->tip_max_14_15_mm);
+      opt_value("tip_max_14_15_mm", metrics->tip_max_14_15_mm);
       opt_value("tip_max_after_rotation_mm", metrics->tip_max_after_rotation_mm);
       opt_value("damping_ratio_pct", metrics->damping_ratio_pct);
       j.key("theta_final_deg").value(metrics->theta_final_deg);
@@ -179,9 +179,13 @@ int cmd_run(const config::Config& cfg, const RunCommandOptions& opt) {
         static_cast<unsigned long long>(stats.overruns), stats.wake_latency_us.p50,
         stats.wake_latency_us.p99, stats.wake_latency_us.max, std::string(to_string(exit)).c_str());
     if (metrics) {
-      std::printf("  tip 14-15 s %.4f mm, theta final %.3f deg, |v_m| %.3g V, |v_p| %.3g V\n",
-                  metrics->tip_max_14_15_mm, metrics->theta_final_deg, metrics->motor_v_peak,
-                  metrics->pzt_v_peak);
+      // A run shorter than 15 s has no [14, 15] s window.
+      char tip[32] = "-";
+      if (metrics->tip_max_14_15_mm) {
+        std::snprintf(tip, sizeof tip, "%.4f mm", *metrics->tip_max_14_15_mm);
+      }
+      std::printf("  tip 14-15 s %s, theta final %.3f deg, |v_m| %.3g V, |v_p| %.3g V\n", tip,
+                  metrics->theta_final_deg, metrics->motor_v_peak, metrics->pzt_v_peak);
     }
     if (!temporary) std::printf("  telemetry %s\n", loop.telemetry_path().string().c_str());
   }

@@ -70,11 +70,8 @@ void write_json(const std::vector<SimulationResult>& results) {
         j.null();
       }
     };
-    j.begin_object()
-        .key("scheme")
-        .value(mpc::to_string(r.scheme))
-        .key("tip_max_14_15_mm")
-        .value(m.tip_max_14_15_mm);
+    j.begin_object().key("scheme").value(mpc::to_string(r.scheme));
+    opt("tip_max_14_15_mm", m.tip_max_14_15_mm);
     opt("tip_max_after_rotation_mm", m.tip_max_after_rotation_mm);
     opt("damping_ratio_pct", m.damping_ratio_pct);
     j.key("theta_final_deg").value(m.theta_final_deg);
@@ -116,8 +113,9 @@ void write_table(const config::Config& cfg, const std::vector<SimulationResult>&
         static_cast<unsigned long long>(
             r.dmc_status_counts[static_cast<std::size_t>(mpc::DmcStatus::kIterationLimit)]),
         r.max_qp_iterations);
-    std::printf("%-6s %12.4f %12s %10s %10.3f %10s %10.3g %10.3g %16s | %11s %10s%s\n",
-                std::string(mpc::to_string(r.scheme)).c_str(), m.tip_max_14_15_mm,
+    std::printf("%-6s %12s %12s %10s %10.3f %10s %10.3g %10.3g %16s | %11s %10s%s\n",
+                std::string(mpc::to_string(r.scheme)).c_str(),
+                fmt_opt(m.tip_max_14_15_mm, "%.4f").c_str(),
                 fmt_opt(m.tip_max_after_rotation_mm, "%.4f").c_str(),
                 fmt_opt(m.damping_ratio_pct, "%.3f").c_str(), m.theta_final_deg,
                 fmt_opt(m.rotation_time_s, "%.3f").c_str(), m.motor_v_peak, m.pzt_v_peak, qp,

@@ -31,12 +31,14 @@ struct Biquad {
   double b0, b1, b2, a1, a2;
 };
 
-Biquad butterworth_lowpass(double fs_hz, double fc_hz) {
-  const double k = std::tan(std::numbers::pi * fc_hz / fs_hz);  // prewarped
-  const double norm = 1.0 / (1.0 + std::numbers::sqrt2 * k + k * k);
-  const double b0 = k * k * norm;
-  return {b0, 2.0 * b0, b0, 2.0 * (k * k - 1.0) * norm,
-          (1.0 - std::numbers::sqrt2 * k + k * k) * norm};
+/// Section k (0-based) of the order-n Butterworth low-pass by the bilinear transform with the
+/// cutoff prewarped: the analog pair 1 / (s^2 + 2 sin((2k + 1) pi / (2n)) s + 1), unity DC gain.
+Biquad butterworth_section(double fs_hz, double fc_hz, int n, int k) {
+  const double K = std::tan(std::numbers::pi * fc_hz / fs_hz);
+  const double c = 2.0 * std::sin((2.0 * k + 1.0) * std::numbers::pi / (2.0 * n));
+  const double norm = 1.0 / (1.0 + c * K + K * K);
+  const double b0 = K * K * norm;
+  return {b0, 2.0 * b0, b0, 2.0 * (K * K - 1.0) * norm, (1.0 - c * K + K * K) * norm};
 }
 
 /// Direct form II transposed, starting in the steady state of a constant input x[0] (unity DC
@@ -64,24 +66,31 @@ double max_abs(const std::vector<double>& v, std::size_t begin, std::size_t end)
 /// a grid time a rounding below the mark (14 s as 1.4e4 sub-steps of 1 ms) on the mark's side.
 bool at_or_after(double t_s, double mark) { return !(t_s < mark - 1e-9); }
 
-constexpr std::size_t kMaxPad = 9;  // scipy's filtfilt: 3 * max(len(a), len(b))
+constexpr int kSections = kDampingLowpassOrder / 2;
+static_assert(kDampingLowpassOrder % 2 == 0, "the low-pass is a cascade of biquads");
 
 }  // namespace
 
 void lowpass_zero_phase_in_place(std::vector<double>& x, double fs_hz, double fc_hz) {
-  const Biquad f = butterworth_lowpass(fs_hz, fc_hz);
+  std::array<Biquad, kSections> sections{};
+  for (int k = 0; k < kSections; ++k) {
+    sections[static_cast<std::size_t>(k)] =
+        butterworth_section(fs_hz, fc_hz, kDampingLowpassOrder, k);
+  }
   const std::size_t n = x.size();
   if (n < 2) return;
-  const std::size_t pad = std::min(n - 1, kMaxPad);
+  const std::size_t pad = std::min(n - 1, kLowpassPadding);
   // Odd reflections about both ends, taken before either end moves.
-  std::array<double, kMaxPad> front{};
+  std::array<double, kLowpassPadding> front{};
   for (std::size_t k = 0; k < pad; ++k) front[k] = 2.0 * x.front() - x[pad - k];
   const double last = x.back();
   for (std::size_t i = 1; i <= pad; ++i) x.push_back(2.0 * last - x[n - 1 - i]);
   x.insert(x.begin(), front.begin(), front.begin() + static_cast<std::ptrdiff_t>(pad));
-  filter_in_place(f, x);
+  // Each section has unity DC gain, so each starts in the steady state of the padded signal's
+  // first value, as the cascade's steady state does.
+  for (const Biquad& f : sections) filter_in_place(f, x);
   std::reverse(x.begin(), x.end());
-  filter_in_place(f, x);
+  for (const Biquad& f : sections) filter_in_place(f, x);
   std::reverse(x.begin(), x.end());
   x.erase(x.begin(), x.begin() + static_cast<std::ptrdiff_t>(pad));
   x.resize(n);
@@ -89,14 +98,14 @@ void lowpass_zero_phase_in_place(std::vector<double>& x, double fs_hz, double fc
 
 std::vector<double> lowpass_zero_phase(const std::vector<double>& x, double fs_hz, double fc_hz) {
   std::vector<double> y;
-  y.reserve(x.size() + 2 * kMaxPad);
+  y.reserve(x.size() + 2 * kLowpassPadding);
   y.assign(x.begin(), x.end());
   lowpass_zero_phase_in_place(y, fs_hz, fc_hz);
   return y;
 }
 
 std::optional<double> log_decrement_damping_pct(const std::vector<double>& x, std::size_t begin,
-                                                std::size_t end) {
+                                                std::size_t end, double fs_hz) {
   end = std::min(end, x.size());
   if (end < begin + 3) return std::nullopt;
   // Extrema (strict sign change of the slope) of the filtered signal.
@@ -110,27 +119,53 @@ std::optional<double> log_decrement_damping_pct(const std::vector<double>& x, st
       where.push_back(i);
     }
   }
-  if (extrema.empty()) return std::nullopt;
+  if (extrema.size() < 2) return std::nullopt;
   std::size_t start = 0;
   for (std::size_t k = 1; k < extrema.size(); ++k) {
     if (std::abs(extrema[k]) > std::abs(extrema[start])) start = k;
   }
-  // Peak-to-trough amplitude of each half cycle, against the cycle count (half a cycle each).
-  std::vector<double> n, lnA;
-  for (std::size_t k = start; k + 1 < extrema.size(); ++k) {
-    const double a = std::abs(extrema[k] - extrema[k + 1]);
-    if (!(a > 0.0)) continue;
-    n.push_back(0.5 * static_cast<double>(k - start));
-    lnA.push_back(std::log(a));
+  // Half cycle k runs from extremum k to k + 1; its amplitude is peak to trough.
+  const std::size_t halves = extrema.size() - 1;
+  std::vector<double> amplitude(halves);
+  for (std::size_t k = 0; k < halves; ++k) amplitude[k] = std::abs(extrema[k + 1] - extrema[k]);
+  // Noise floor: what is left in the last second of the window, and a floor relative to the
+  // largest amplitude from the start on.
+  const double last_second = static_cast<double>(end - 1) - fs_hz;
+  std::vector<double> tail;
+  for (std::size_t k = 0; k < halves; ++k) {
+    if (!(static_cast<double>(where[k + 1]) < last_second)) tail.push_back(amplitude[k]);
   }
-  if (n.size() < 6) return std::nullopt;  // fewer than three cycles
-  const double m = static_cast<double>(n.size());
+  double floor = 0.0;
+  if (!tail.empty()) {
+    const auto mid = tail.begin() + static_cast<std::ptrdiff_t>(tail.size() / 2);
+    std::nth_element(tail.begin(), mid, tail.end());
+    double median = *mid;
+    if (tail.size() % 2 == 0) median = 0.5 * (median + *std::max_element(tail.begin(), mid));
+    floor = kNoiseFloorFactor * median;
+  }
+  if (start < halves) {
+    const double largest =
+        *std::max_element(amplitude.begin() + static_cast<std::ptrdiff_t>(start), amplitude.end());
+    floor = std::max(floor, kNoiseFloorRelative * largest);
+  }
+  // Successive half cycles of the first mode: above the floor and slower than the cutoff.
+  const double min_half_samples = fs_hz / (2.0 * kDampingLowpassHz);
+  std::vector<double> lnA;
+  for (std::size_t k = start; k < halves; ++k) {
+    const auto length = static_cast<double>(where[k + 1] - where[k]);
+    if (!(amplitude[k] > floor) || length < min_half_samples) break;
+    lnA.push_back(std::log(amplitude[k]));
+  }
+  if (lnA.size() < static_cast<std::size_t>(kMinHalfCycles)) return std::nullopt;
+  // Least squares of ln A on the cycle count n_k = k / 2.
+  const double m = static_cast<double>(lnA.size());
   double sn = 0, sa = 0, snn = 0, sna = 0;
-  for (std::size_t k = 0; k < n.size(); ++k) {
-    sn += n[k];
+  for (std::size_t k = 0; k < lnA.size(); ++k) {
+    const double n = 0.5 * static_cast<double>(k);
+    sn += n;
     sa += lnA[k];
-    snn += n[k] * n[k];
-    sna += n[k] * lnA[k];
+    snn += n * n;
+    sna += n * lnA[k];
   }
   const double slope = (m * sna - sn * sa) / (m * snn - sn * sn);
   const double delta = -slope;  // logarithmic decrement per cycle
@@ -145,7 +180,7 @@ MetricsAccumulator::MetricsAccumulator(double dt_s, double setpoint_deg,
         "metrics: sample spacing must be a positive number of seconds, got " +
         std::to_string(dt_s));
   }
-  tip_mm_.reserve(expected_samples + 2 * kMaxPad);
+  tip_mm_.reserve(expected_samples + 2 * kLowpassPadding);
   // The last second holds 1 / dt + 1 grid samples; one more covers the slack of at_or_after,
   // and one more makes the oldest kept sample provably outside it (checked in finish). A run
   // expected to be shorter needs no more than its own samples.
@@ -161,10 +196,13 @@ void MetricsAccumulator::push(double t_s, double theta_deg, double tip_mm, doubl
   tip_mm_.push_back(tip_mm);
   if (!i14_ && at_or_after(t_s, 14.0)) i14_ = i;
   if (!i15_ && at_or_after(t_s, 15.0)) i15_ = i;
-  if (!rotation_ && ((setpoint_deg_ >= 0.0 && theta_deg >= target_deg_) ||
-                     (setpoint_deg_ < 0.0 && theta_deg <= target_deg_))) {
-    rotation_ = i;
-    rotation_t_s_ = t_s;
+  // t98 needs theta to stay at the target: remember where the current stretch there began.
+  const bool at_target = setpoint_deg_ >= 0.0 ? theta_deg >= target_deg_ : theta_deg <= target_deg_;
+  if (!at_target) {
+    entry_.reset();
+  } else if (!entry_) {
+    entry_ = i;
+    entry_t_s_ = t_s;
   }
   last_t_s_ = t_s;
   ring_t_[ring_head_] = t_s;
@@ -180,15 +218,17 @@ RunMetrics MetricsAccumulator::finish() {
   RunMetrics m;
   const std::size_t n = n_;
   if (n == 0) return m;
-  const std::size_t i14 = i14_.value_or(n);
-  const std::size_t i15 = std::min(i15_.value_or(n) + 1, n);
-  m.tip_max_14_15_mm = max_abs(tip_mm_, i14, i15);
-  if (rotation_) {
-    m.rotation_time_s = rotation_t_s_;
-    if (*rotation_ < i15) m.tip_max_after_rotation_mm = max_abs(tip_mm_, *rotation_, i15);
+  // The windows ending at 15 s exist only in a run that reaches 15 s.
+  if (i15_) {
+    const std::size_t i15 = *i15_ + 1;
+    m.tip_max_14_15_mm = max_abs(tip_mm_, *i14_, i15);
+    if (entry_ && *entry_ < i15) m.tip_max_after_rotation_mm = max_abs(tip_mm_, *entry_, i15);
   }
-  lowpass_zero_phase_in_place(tip_mm_, 1.0 / dt_s_, 5.0);
-  m.damping_ratio_pct = log_decrement_damping_pct(tip_mm_, 0, i15);
+  if (entry_) m.rotation_time_s = entry_t_s_;
+  const double fs = 1.0 / dt_s_;
+  const std::size_t end = i15_ ? *i15_ + 1 : n;
+  lowpass_zero_phase_in_place(tip_mm_, fs, kDampingLowpassHz);
+  m.damping_ratio_pct = log_decrement_damping_pct(tip_mm_, 0, end, fs);
 
   // Mean theta over the last second, summed oldest first like a pass over the whole trace.
   const std::size_t cap = ring_t_.size();

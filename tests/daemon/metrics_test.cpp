@@ -1,18 +1,22 @@
-// The Table 4 metrics (DESIGN.md section 7) against signals whose metrics are known in closed
-// form, and the streaming accumulator against direct whole-trace computations.
+// The Table 4 metrics (README, "Metric definitions") against signals whose metrics are known in
+// closed form, and the streaming accumulator against direct whole-trace computations.
 
 #include "flexctl/daemon/metrics.hpp"
 
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 #include <numbers>
+#include <random>
 #include <stdexcept>
 #include <vector>
 
 namespace {
 
 using flexctl::daemon::compute_metrics;
+using flexctl::daemon::kDampingLowpassHz;
+using flexctl::daemon::kLowpassPadding;
 using flexctl::daemon::log_decrement_damping_pct;
 using flexctl::daemon::lowpass_zero_phase;
 using flexctl::daemon::lowpass_zero_phase_in_place;
@@ -69,7 +73,8 @@ TEST(MetricsTest, WindowsTimesAndPeaksOnKnownSignals) {
       [](double t) { return t < 1.0 ? -24.0 : 3.0; },
       [](double t) { return std::abs(t - 7.0) < 1e-6 ? 150.0 : -2.0; });
   const RunMetrics m = compute_metrics(tr, 50.0);
-  EXPECT_DOUBLE_EQ(m.tip_max_14_15_mm, 0.3);
+  ASSERT_TRUE(m.tip_max_14_15_mm.has_value());
+  EXPECT_DOUBLE_EQ(*m.tip_max_14_15_mm, 0.3);
   ASSERT_TRUE(m.rotation_time_s.has_value());
   EXPECT_NEAR(*m.rotation_time_s, 4.9, 1e-9);  // first sample at 0.98 x 50 deg
   ASSERT_TRUE(m.tip_max_after_rotation_mm.has_value());
@@ -85,13 +90,68 @@ TEST(MetricsTest, WindowsTimesAndPeaksOnKnownSignals) {
   const RunMetrics mn = compute_metrics(neg, -40.0);
   ASSERT_TRUE(mn.rotation_time_s.has_value());
   EXPECT_NEAR(*mn.rotation_time_s, 1.96, 1e-9);
-  // Shorter than 14 s: the window is empty, the mean is over the last second.
-  EXPECT_EQ(mn.tip_max_14_15_mm, 0.0);
   EXPECT_NEAR(mn.theta_final_deg, -20.0 * 2.5, 1e-9);  // mean of a ramp over [2, 3] s
   // Never reaching t98: no rotation time and no window after it.
   const RunMetrics mf = compute_metrics(neg, -100.0);
   EXPECT_FALSE(mf.rotation_time_s.has_value());
   EXPECT_FALSE(mf.tip_max_after_rotation_mm.has_value());
+}
+
+// A window the run does not cover is null, not 0: a 3 s run has no [14, 15] s and no [t98, 15] s
+// window, even though it reached its setpoint.
+TEST(MetricsTest, WindowsThatTheRunDoesNotCoverAreNull) {
+  for (const std::size_t n : {3001UL, 14500UL, 14999UL}) {
+    const TruthTrace tr = make_trace(
+        n, 1e-3, [](double t) { return std::min(30.0 * t, 45.0); },
+        [](double t) { return 0.4 * std::sin(10.0 * t); }, [](double) { return 1.0; },
+        [](double) { return 0.0; });
+    const RunMetrics m = compute_metrics(tr, 45.0);
+    EXPECT_FALSE(m.tip_max_14_15_mm.has_value()) << n;
+    EXPECT_FALSE(m.tip_max_after_rotation_mm.has_value()) << n;
+    ASSERT_TRUE(m.rotation_time_s.has_value()) << n;
+    EXPECT_NEAR(*m.rotation_time_s, 1.47, 1e-9) << n;  // 0.98 x 45 deg at 30 deg/s
+  }
+  // The sample at 15 s completes both windows.
+  const TruthTrace full = make_trace(
+      15001, 1e-3, [](double t) { return std::min(30.0 * t, 45.0); },
+      [](double t) { return t > 14.0 - 1e-6 ? 0.2 : 0.4; }, [](double) { return 1.0; },
+      [](double) { return 0.0; });
+  const RunMetrics mf = compute_metrics(full, 45.0);
+  ASSERT_TRUE(mf.tip_max_14_15_mm.has_value());
+  EXPECT_DOUBLE_EQ(*mf.tip_max_14_15_mm, 0.2);
+  ASSERT_TRUE(mf.tip_max_after_rotation_mm.has_value());
+  EXPECT_DOUBLE_EQ(*mf.tip_max_after_rotation_mm, 0.4);
+}
+
+// t98 is where theta reaches 98 % of the setpoint and stays: a run that reaches it and falls
+// back (the 28.5 deg of 45) has none; one that dips out and returns has the return.
+TEST(MetricsTest, RotationTimeNeedsThetaToStayAtTheTarget) {
+  const double dt = 1e-3;
+  // Up to 45 deg by 2 s, then back down to 28.5 deg from 3.9 s on.
+  const TruthTrace back = make_trace(
+      20001, dt,
+      [](double t) {
+        if (t < 2.0) return 22.5 * t;
+        if (t < 3.9) return 45.0;
+        return std::max(45.0 - 20.0 * (t - 3.9), 28.5);
+      },
+      [](double) { return 0.0; }, [](double) { return 0.0; }, [](double) { return 0.0; });
+  const RunMetrics mb = compute_metrics(back, 45.0);
+  EXPECT_FALSE(mb.rotation_time_s.has_value());
+  EXPECT_FALSE(mb.tip_max_after_rotation_mm.has_value());
+  EXPECT_NEAR(mb.theta_final_deg, 28.5, 1e-12);
+  // Overshoot past the target, a dip below it between 6 and 7 s, and back for good at 7 s.
+  const TruthTrace dip = make_trace(
+      20001, dt,
+      [](double t) {
+        if (t < 2.0) return 25.0 * t;
+        if (t >= 6.0 && t < 7.0) return 43.0;
+        return 45.0;
+      },
+      [](double) { return 0.0; }, [](double) { return 0.0; }, [](double) { return 0.0; });
+  const RunMetrics md = compute_metrics(dip, 45.0);
+  ASSERT_TRUE(md.rotation_time_s.has_value());
+  EXPECT_NEAR(*md.rotation_time_s, 7.0, 1e-9);
 }
 
 // The accumulator keeps a ring of the last second instead of theta and the running window
@@ -122,8 +182,9 @@ TEST(MetricsTest, StreamingEqualsTheWholeTraceComputation) {
         if (i15 == n && !(tr.t_s[i] < 15.0 - 1e-9)) i15 = i + 1;
       }
       EXPECT_EQ(m.theta_final_deg, sum / static_cast<double>(count)) << n << " " << dt;
-      const auto damping = log_decrement_damping_pct(lowpass_zero_phase(tr.tip_mm, 1.0 / dt, 5.0),
-                                                     0, std::min(i15, n));
+      const auto damping =
+          log_decrement_damping_pct(lowpass_zero_phase(tr.tip_mm, 1.0 / dt, kDampingLowpassHz), 0,
+                                    std::min(i15, n), 1.0 / dt);
       ASSERT_EQ(m.damping_ratio_pct.has_value(), damping.has_value()) << n << " " << dt;
       if (damping) {
         EXPECT_EQ(*m.damping_ratio_pct, *damping) << n << " " << dt;
@@ -135,29 +196,142 @@ TEST(MetricsTest, StreamingEqualsTheWholeTraceComputation) {
   }
 }
 
-// Forward-backward filtering squares the magnitude of the bilinear Butterworth low-pass,
-// |H|^2 = 1 / (1 + (tan(pi f / fs) / tan(pi fc / fs))^4), and has no phase: an 8 Hz sine at
-// fc = 5 Hz keeps its zero crossings and 0.1324 of its amplitude; a constant stays constant.
+// Forward-backward filtering squares the magnitude of the bilinear Butterworth low-pass of
+// order 8, |H|^2 = 1 / (1 + (tan(pi f / fs) / tan(pi fc / fs))^16), and has no phase: an 8 Hz
+// sine at fc = 5 Hz keeps its zero crossings and 5.4e-4 of its amplitude, the 10 Hz second mode
+// 1.5e-5, the 2 Hz first mode all but 4e-7; a constant stays constant.
 TEST(MetricsTest, ZeroPhaseLowPassHasTheSquaredButterworthGainAndNoPhase) {
-  const double fs = 1000.0, fc = 5.0, f = 8.0;
-  std::vector<double> x(10001);
-  for (std::size_t i = 0; i < x.size(); ++i)
-    x[i] = std::sin(2.0 * kPi * f * static_cast<double>(i) / fs);
-  const std::vector<double> y = lowpass_zero_phase(x, fs, fc);
-  ASSERT_EQ(y.size(), x.size());
-  const double r = std::tan(kPi * f / fs) / std::tan(kPi * fc / fs);
-  const double gain = 1.0 / (1.0 + r * r * r * r);
-  // Away from the ends (the padding's transient decays as 0.978^k), sample by sample.
-  for (std::size_t i = 3000; i < 7000; ++i) {
-    ASSERT_NEAR(y[i], gain * x[i], 1e-4 * gain) << i;
+  const double fs = 1000.0, fc = kDampingLowpassHz;
+  for (const double f : {2.0, 8.0, 10.0}) {
+    std::vector<double> x(10001);
+    for (std::size_t i = 0; i < x.size(); ++i) {
+      x[i] = std::sin(2.0 * kPi * f * static_cast<double>(i) / fs);
+    }
+    const std::vector<double> y = lowpass_zero_phase(x, fs, fc);
+    ASSERT_EQ(y.size(), x.size());
+    const double r = std::tan(kPi * f / fs) / std::tan(kPi * fc / fs);
+    const double gain = 1.0 / (1.0 + std::pow(r, 16));
+    // Away from the ends (the padding's transient decays as e^(-6 t) with the slowest pole),
+    // sample by sample, to 1e-4 of the gain or 1e-9 of the input (round-off of the cascade).
+    for (std::size_t i = 3000; i < 7000; ++i) {
+      ASSERT_NEAR(y[i], gain * x[i], std::max(1e-4 * gain, 1e-9)) << f << " Hz, sample " << i;
+    }
   }
   std::vector<double> c(500, 2.5);
-  c.reserve(c.size() + 18);
+  c.reserve(c.size() + 2 * kLowpassPadding);
   const double* before = c.data();
   lowpass_zero_phase_in_place(c, fs, fc);
   EXPECT_EQ(c.data(), before);  // the padding fitted the spare capacity: no reallocation
   ASSERT_EQ(c.size(), 500u);
-  for (double v : c) ASSERT_NEAR(v, 2.5, 1e-12);
+  // Round-off of 2 x 4 sections whose poles sit within 0.03 of z = 1: ~2000 ulps.
+  for (double v : c) ASSERT_NEAR(v, 2.5, 1e-11);
+}
+
+/// A tip trace [mm] at 1 ms over 20 s: mode 1 (f1, zeta1, unit amplitude) plus a 10 Hz mode at
+/// `ratio` of its amplitude with damping zeta2, phases phi and 1.3 phi.
+TruthTrace two_mode_trace(double f1, double zeta1, double ratio, double zeta2, double phi) {
+  const double w1 = 2.0 * kPi * f1;
+  const double w2 = 2.0 * kPi * 10.0;
+  return make_trace(
+      20001, 1e-3, [](double) { return 45.0; },
+      [=](double t) {
+        return std::exp(-zeta1 * w1 * t) * std::cos(w1 * std::sqrt(1.0 - zeta1 * zeta1) * t + phi) +
+               ratio * std::exp(-zeta2 * w2 * t) *
+                   std::cos(w2 * std::sqrt(1.0 - zeta2 * zeta2) * t + 1.3 * phi);
+      },
+      [](double) { return 0.0; }, [](double) { return 0.0; });
+}
+
+// The metric measures the first mode, whatever the second does: mode 1 at the beam's first
+// frequencies (1.5 and 2 Hz) from 1.5 to 40 % damping, with a 10 Hz mode of up to 30 % of its
+// amplitude and 0.5 to 5 % damping, at several phases.
+TEST(MetricsTest, DampingIsTheFirstModesWithASecondModePresent) {
+  // The bound the metric is specified to: 0.3 points of damping. Measured worst: 0.21 (2 Hz at
+  // 40 %, where a cycle decays by 16x and the filter's roll-off shapes the few cycles left).
+  constexpr double kDampingPointsTol = 0.3;
+  double worst = 0.0;
+  for (const double f1 : {1.5, 2.0}) {
+    for (const double zeta1 : {0.015, 0.03, 0.05, 0.1, 0.2, 0.3, 0.4}) {
+      for (const double ratio : {0.0, 0.1, 0.3}) {
+        for (const double zeta2 : {0.005, 0.01, 0.05}) {
+          for (const double phi : {0.0, 0.7, 1.6, 2.5}) {
+            const RunMetrics m =
+                compute_metrics(two_mode_trace(f1, zeta1, ratio, zeta2, phi), 45.0);
+            ASSERT_TRUE(m.damping_ratio_pct.has_value())
+                << f1 << " Hz at " << zeta1 << ", ratio " << ratio << ", zeta2 " << zeta2;
+            const double err = std::abs(*m.damping_ratio_pct - 100.0 * zeta1);
+            worst = std::max(worst, err);
+            EXPECT_LE(err, kDampingPointsTol)
+                << f1 << " Hz at " << zeta1 << ", ratio " << ratio << ", zeta2 " << zeta2
+                << ", phase " << phi << ": " << *m.damping_ratio_pct;
+          }
+        }
+      }
+    }
+  }
+  RecordProperty("worst_damping_error_points", std::to_string(worst));
+  std::printf("worst |damping - 100 zeta1| = %.3f points\n", worst);
+}
+
+// An overdamped first mode has no cycles to measure: null, also when a lightly damped 10 Hz
+// mode rings on top of it (which the filter leaves at 1.5e-5 and the half-cycle length rule
+// refuses).
+TEST(MetricsTest, OverdampedFirstModeGivesNull) {
+  const double w = 2.0 * kPi * 2.0;
+  for (const double zeta : {1.0, 1.5, 3.0}) {
+    for (const double ratio : {0.0, 0.1, 0.3}) {
+      const TruthTrace tr = make_trace(
+          20001, 1e-3, [](double) { return 45.0; },
+          [=](double t) {
+            // Free response from a unit deflection at rest.
+            double x = 0.0;
+            if (zeta == 1.0) {
+              x = (1.0 + w * t) * std::exp(-w * t);
+            } else {
+              const double s1 = -zeta * w + w * std::sqrt(zeta * zeta - 1.0);
+              const double s2 = -zeta * w - w * std::sqrt(zeta * zeta - 1.0);
+              x = (s2 * std::exp(s1 * t) - s1 * std::exp(s2 * t)) / (s2 - s1);
+            }
+            return x + ratio * std::exp(-0.01 * 62.8 * t) * std::cos(62.8 * t);
+          },
+          [](double) { return 0.0; }, [](double) { return 0.0; });
+      EXPECT_FALSE(compute_metrics(tr, 45.0).damping_ratio_pct.has_value())
+          << "zeta " << zeta << ", ratio " << ratio;
+    }
+  }
+}
+
+// A decay into a noise floor: mode 1 at 5 % from 1 mm, plus seeded random vibration at the same
+// mode (white noise through a 2 Hz, 5 % resonator) of 0.5 % rms of that start. The half cycles
+// in the noise are left out, so the regression sees the decay: within the bound above. Without
+// the floor the noise flattens the tail (the regression on all half cycles reads 2.6 %).
+TEST(MetricsTest, HalfCyclesBelowTheNoiseFloorAreLeftOut) {
+  constexpr double kDampingPointsTol = 0.3;
+  const double w = 2.0 * kPi * 2.0, zeta = 0.05, dt = 1e-3;
+  std::mt19937 rng{42};
+  std::normal_distribution<double> white(0.0, 1.0);
+  std::vector<double> noise(20001, 0.0);
+  double x = 0.0, v = 0.0;
+  for (double& n : noise) {  // semi-implicit Euler of x'' + 2 zeta w x' + w^2 x = white
+    v += dt * (white(rng) / std::sqrt(dt) - 2.0 * zeta * w * v - w * w * x);
+    x += dt * v;
+    n = x;
+  }
+  double rms = 0.0;
+  for (const double n : noise) rms += n * n;
+  rms = std::sqrt(rms / static_cast<double>(noise.size()));
+  const TruthTrace tr = make_trace(
+      20001, dt, [](double) { return 45.0; },
+      [&](double t) {
+        const auto i = static_cast<std::size_t>(std::lround(t / dt));
+        return std::exp(-zeta * w * t) * std::cos(w * std::sqrt(1.0 - zeta * zeta) * t) +
+               0.005 * noise[i] / rms;
+      },
+      [](double) { return 0.0; }, [](double) { return 0.0; });
+  const RunMetrics m = compute_metrics(tr, 45.0);
+  ASSERT_TRUE(m.damping_ratio_pct.has_value());
+  std::printf("decay into the noise: %.3f %% for %.1f %%\n", *m.damping_ratio_pct, 100.0 * zeta);
+  EXPECT_NEAR(*m.damping_ratio_pct, 100.0 * zeta, kDampingPointsTol);
 }
 
 TEST(MetricsTest, MisuseIsAnError) {

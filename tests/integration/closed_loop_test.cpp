@@ -59,8 +59,9 @@ TEST_F(PaperSimulation, NcReachesTheSetpointWithinOnePercentAndHolds) {
 TEST_F(PaperSimulation, MpLeavesLessThanTenPercentOfNcResidualVibration) {
   const daemon::SimulationResult nc = run(mpc::SchemeKind::kNC);
   const daemon::SimulationResult mp = run(mpc::SchemeKind::kMP);
-  ASSERT_GT(nc.metrics.tip_max_14_15_mm, 1.0);  // NC really vibrates: the check can fail
-  EXPECT_LT(mp.metrics.tip_max_14_15_mm, 0.1 * nc.metrics.tip_max_14_15_mm);
+  ASSERT_TRUE(nc.metrics.tip_max_14_15_mm && mp.metrics.tip_max_14_15_mm);
+  ASSERT_GT(*nc.metrics.tip_max_14_15_mm, 1.0);  // NC really vibrates: the check can fail
+  EXPECT_LT(*mp.metrics.tip_max_14_15_mm, 0.1 * *nc.metrics.tip_max_14_15_mm);
   EXPECT_NEAR(mp.metrics.theta_final_deg, cfg_.motion.setpoint_deg,
               0.01 * cfg_.motion.setpoint_deg);
 }

@@ -81,7 +81,8 @@ TEST_F(Disturbance, SlopeCorrectionAlsoRemovesTheOffset) {
 TEST_F(Disturbance, ObserverWithoutDisturbanceMeetsTheMpVibrationGoal) {
   const daemon::SimulationResult r = run(mpc::SchemeKind::kMP, mpc::Correction::kObserver, 0.0);
   ASSERT_FALSE(r.faulted) << r.fault;
-  EXPECT_LT(r.metrics.tip_max_14_15_mm, 0.046);
+  ASSERT_TRUE(r.metrics.tip_max_14_15_mm.has_value());
+  EXPECT_LT(*r.metrics.tip_max_14_15_mm, 0.046);
   EXPECT_NEAR(r.metrics.theta_final_deg, cfg_.motion.setpoint_deg, 0.05);
 }
 

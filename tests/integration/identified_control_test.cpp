@@ -52,7 +52,8 @@ TEST(IdentifiedControl, MpOnTheIdentifiedModelKeepsMostOfTheVibrationReduction) 
   const auto tip = [&](const mpc::PlantStepModels& m, mpc::SchemeKind k) {
     const daemon::SimulationResult r = daemon::simulate(cfg, plant, m, k, kDurationS);
     EXPECT_FALSE(r.faulted) << mpc::to_string(k) << ": " << r.fault;
-    return r.metrics.tip_max_14_15_mm;
+    EXPECT_TRUE(r.metrics.tip_max_14_15_mm.has_value()) << mpc::to_string(k);
+    return r.metrics.tip_max_14_15_mm.value_or(0.0);
   };
   const double nc_exact = tip(exact, mpc::SchemeKind::kNC);
   const double mp_exact = tip(exact, mpc::SchemeKind::kMP);

@@ -2,7 +2,7 @@
 
 /// @file
 /// The paper's performance metrics (Table 4) computed from the plant truth on the sub-step grid,
-/// as DESIGN.md section 7 defines them. Off the real-time path.
+/// as the README's "Metric definitions" state them. Off the real-time path.
 
 #include <cstddef>
 #include <optional>
@@ -23,16 +23,43 @@ struct TruthTrace {
   void push(double t, double theta, double tip, double vm, double vp);
 };
 
-/// Table 4 metrics; empty optionals are JSON null.
+/// Table 4 metrics; empty optionals are JSON null (a window the run does not cover, a quantity
+/// the run does not define).
 struct RunMetrics {
-  double tip_max_14_15_mm = 0.0;                    ///< max |w(L)| over [14 s, 15 s] [mm]
-  std::optional<double> tip_max_after_rotation_mm;  ///< max |w(L)| over [t98, 15 s] [mm]
-  std::optional<double> damping_ratio_pct;          ///< log-decrement damping [%]
-  double theta_final_deg = 0.0;                     ///< mean theta over the last second [deg]
-  std::optional<double> rotation_time_s;            ///< t98 [s]
-  double motor_v_peak = 0.0;                        ///< max |v_m| over the run [V]
-  double pzt_v_peak = 0.0;                          ///< max |v_p| over the run [V]
+  /// max |w(L)| over [14 s, 15 s] [mm]; empty for a run that ends before 15 s.
+  std::optional<double> tip_max_14_15_mm;
+  /// max |w(L)| over [t98, 15 s] [mm]; empty without t98, with t98 after 15 s, or for a run that
+  /// ends before 15 s.
+  std::optional<double> tip_max_after_rotation_mm;
+  /// Damping ratio of the first vibration mode from the log decrement of the tip within 15 s,
+  /// low-passed at kDampingLowpassHz (log_decrement_damping_pct) [%]; empty when fewer than
+  /// three cycles stand above the noise floor.
+  std::optional<double> damping_ratio_pct;
+  double theta_final_deg = 0.0;  ///< mean theta over the last second of the run [deg]
+  /// t98: the first instant from which theta stays at or beyond 98 % of the setpoint to the end
+  /// of the run [s]; empty if theta is not there at the end.
+  std::optional<double> rotation_time_s;
+  double motor_v_peak = 0.0;  ///< max |v_m| over the run [V]
+  double pzt_v_peak = 0.0;    ///< max |v_p| over the run [V]
 };
+
+/// The low-pass that isolates the first beam mode for the damping metric: an 8th-order
+/// Butterworth at 5 Hz run forward and backward (zero phase, |H|^2 = 1 / (1 + (f / 5 Hz)^16)
+/// with prewarping): the first mode (1.5-2 Hz on the paper's beam, 0.6-3.2 Hz in the closed
+/// loops) keeps over 99.9 % of its amplitude, the second (10 Hz) 1.5e-5.
+inline constexpr double kDampingLowpassHz = 5.0;
+inline constexpr int kDampingLowpassOrder = 8;
+/// Odd-reflection padding at each end of the zero-phase filter [samples] (scipy's sosfiltfilt:
+/// 3 (2 sections + 1)); the in-place filter needs twice this in spare capacity.
+inline constexpr std::size_t kLowpassPadding = 3 * (kDampingLowpassOrder + 1);
+/// A half cycle stands above the noise floor when its peak-to-trough amplitude exceeds this many
+/// times the median amplitude of the half cycles that end in the last second of the window...
+inline constexpr double kNoiseFloorFactor = 2.0;
+/// ... and this fraction of the largest amplitude (the filter's leak of a second mode up to 6x
+/// the first stays below it; round-off far below).
+inline constexpr double kNoiseFloorRelative = 1e-4;
+/// Fewest half cycles (three full cycles) from which a damping ratio is reported.
+inline constexpr int kMinHalfCycles = 6;
 
 /// The Table 4 metrics of a run computed while it is stepped, without its trace: it keeps the
 /// tip deflection (the damping metric's zero-phase filter runs over the whole run, so the tip
@@ -65,8 +92,9 @@ class MetricsAccumulator {
   bool finished_ = false;
   std::size_t n_ = 0;
   std::vector<double> tip_mm_;
-  std::optional<std::size_t> i14_, i15_, rotation_;  // first sample at/after 14 s, 15 s, t98
-  double rotation_t_s_ = 0.0;
+  std::optional<std::size_t> i14_, i15_;  // first sample at/after 14 s, 15 s
+  std::optional<std::size_t> entry_;      // first sample of the current stretch at the target
+  double entry_t_s_ = 0.0;
   double last_t_s_ = 0.0;
   double motor_peak_ = 0.0, pzt_peak_ = 0.0;
   // The newest ring_.size() samples of (t, theta), oldest at ring_head_ once full.
@@ -77,20 +105,27 @@ class MetricsAccumulator {
 /// Metrics of one run toward a joint-angle setpoint [deg] (through MetricsAccumulator).
 [[nodiscard]] RunMetrics compute_metrics(const TruthTrace& trace, double setpoint_deg);
 
-/// Zero-phase (forward-backward) second-order Butterworth low-pass at fc_hz of a signal sampled
-/// at fs_hz, with odd-reflection padding and steady-state initial conditions (as scipy's
-/// filtfilt). Returns a vector of the same length.
+/// Zero-phase (forward-backward) Butterworth low-pass of order kDampingLowpassOrder at fc_hz of
+/// a signal sampled at fs_hz, as cascaded biquads with odd-reflection padding of kLowpassPadding
+/// samples and steady-state initial conditions (as scipy's sosfiltfilt). Returns a vector of the
+/// same length.
 [[nodiscard]] std::vector<double> lowpass_zero_phase(const std::vector<double>& x, double fs_hz,
                                                      double fc_hz);
 
-/// lowpass_zero_phase on x itself: x keeps its length and needs 18 samples of spare capacity
-/// (the padding) to filter without a reallocation.
+/// lowpass_zero_phase on x itself: x keeps its length and needs 2 kLowpassPadding samples of
+/// spare capacity (the padding) to filter without a reallocation.
 void lowpass_zero_phase_in_place(std::vector<double>& x, double fs_hz, double fc_hz);
 
-/// Damping ratio [%] from the log decrement of x over [begin, end) indices: regression of
-/// ln(peak-to-trough amplitude) on cycle count, from the largest |extremum| on. Empty when fewer
-/// than three cycles remain.
+/// Damping ratio [%] from the log decrement of an already low-passed x sampled at fs_hz over the
+/// window [begin, end): from the largest |extremum| on, the peak-to-trough amplitudes of
+/// successive half cycles while each stands above the noise floor (kNoiseFloorFactor times the
+/// median amplitude of the half cycles ending in the window's last second, and at least
+/// kNoiseFloorRelative of the largest) and lasts at least 1 / (2 kDampingLowpassHz) (slower
+/// than the cutoff, so not a leak of a higher mode); ln amplitude regressed on the cycle count
+/// (half a cycle each), delta = -slope, zeta = delta / sqrt(4 pi^2 + delta^2). Empty when fewer
+/// than kMinHalfCycles half cycles qualify (an overdamped mode, a mode below the noise).
 [[nodiscard]] std::optional<double> log_decrement_damping_pct(const std::vector<double>& x,
-                                                              std::size_t begin, std::size_t end);
+                                                              std::size_t begin, std::size_t end,
+                                                              double fs_hz);
 
 }  // namespace flexctl::daemon
