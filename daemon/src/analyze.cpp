@@ -14,7 +14,7 @@ mpc::AnalysisResult analyze_tuning(const config::Config& cfg, const hal::BeamMod
   params.scheme = kind;
   const double ts = period_s(cfg);
   const hal::ZohPlant z = hal::discretise_zoh(plant.A(), plant.B(), ts);
-  const mpc::DiscretePlant dp{z.Ad, z.Bd, plant.C()};
+  const mpc::DiscretePlant dp{z.Ad, z.Bd, plant.C(), plant.tip_row()};
   const mpc::ObserverSetup observer = observer_setup(cfg, models);
   return mpc::analyze(params, models, ts, dp, observer.realization, observer);
 }

@@ -1,3 +1,4 @@
+#include <algorithm>
 #include <complex>
 #include <cstdio>
 #include <iostream>
@@ -19,17 +20,32 @@ void mode_json(JsonWriter& j, const std::optional<mpc::VibrationMode>& m) {
     j.null();
     return;
   }
-  j.begin_object().key("freq_hz").value(m->freq_hz).key("damping_pct").value(m->damping_pct);
+  // "freq_hz" (the natural frequency) and "damping_pct" first, as scripts have read them.
+  j.begin_object()
+      .key("freq_hz")
+      .value(m->natural_freq_hz)
+      .key("damping_pct")
+      .value(m->damping_pct);
+  j.key("damped_freq_hz").value(m->damped_freq_hz).key("natural_freq_hz").value(m->natural_freq_hz);
+  j.key("tip_energy_share").value(m->tip_energy_share);
   j.key("re").value(m->pole.real()).key("im").value(m->pole.imag()).end_object();
 }
 
-void print_mode(const char* what, const std::optional<mpc::VibrationMode>& m) {
+void print_mode(const char* what, const std::optional<mpc::VibrationMode>& m, bool share) {
   if (!m) {
     std::printf("%-28s none above %.1f Hz\n", what, mpc::kVibrationMinFreqHz);
     return;
   }
-  std::printf("%-28s %.4f Hz, damping %.3f %% (|p| = %.6f)\n", what, m->freq_hz, m->damping_pct,
-              std::abs(m->pole));
+  std::printf("%-28s damped %.4f Hz, natural %.4f Hz, damping %.3f %%, |p| %.6f", what,
+              m->damped_freq_hz, m->natural_freq_hz, m->damping_pct, std::abs(m->pole));
+  if (share) {
+    std::printf(", %.0f %% of the tip's oscillation energy", 100.0 * m->tip_energy_share);
+  }
+  std::printf("\n");
+}
+
+void print_pole(std::complex<double> p) {
+  std::printf("  %+.6f %+.6fi  |p| %.6f", p.real(), p.imag(), std::abs(p));
 }
 
 }  // namespace
@@ -61,8 +77,15 @@ int cmd_analyze(const config::Config& cfg, const AnalyzeOptions& opt) {
       j.end_array();
     };
     poles("poles", r.poles);
+    j.key("marginal_poles").begin_array();
+    for (const mpc::MarginalPole& m : r.marginal_poles) {
+      j.begin_object().key("re").value(m.pole.real()).key("im").value(m.pole.imag());
+      j.key("cause").value(m.cause).end_object();
+    }
+    j.end_array();
+    poles("counted_poles", r.counted_poles);
     poles("nominal_poles", r.nominal_poles);
-    // DESIGN.md section 7's "vibration": the pole pair that dominates the tip response.
+    // The "vibration" of the JSON contract: the pole pair that dominates the tip response.
     j.key("vibration");
     mode_json(j, r.dominant_vibration);
     j.key("least_damped");
@@ -75,26 +98,43 @@ int cmd_analyze(const config::Config& cfg, const AnalyzeOptions& opt) {
   std::printf("flexctl analyze: preset %s, scheme %s, Ts %g ms, %s step models\n",
               cfg.preset.c_str(), std::string(mpc::to_string(kind)).c_str(), cfg.loop.period_ms,
               identified ? opt.model_path.c_str() : "exact ZOH");
-  std::printf("%-28s %s (spectral radius %.6f%s)\n", "closed loop",
-              r.stable ? "stable" : "UNSTABLE", r.spectral_radius,
-              r.exact_models ? ", nominal poles of the exact models" : "");
+  const std::size_t marginal = r.marginal_poles.size();
+  std::printf("%-28s %s: spectral radius %.6f over %zu of %zu poles", "closed loop",
+              r.stable ? "stable" : "UNSTABLE", r.spectral_radius, r.counted_poles.size(),
+              r.poles.size());
+  if (marginal > 0) std::printf(", %zu marginal listed apart", marginal);
+  std::printf("\n");
   std::printf("%-28s %s", "correction in the loop", modelled);
   if (r.observers > 0) {
     std::printf(" (%d controller(s), estimator spectral radius %.6f)", r.observers,
                 r.estimator_spectral_radius);
   }
   std::printf("\n");
-  print_mode("dominant vibration", r.dominant_vibration);
-  print_mode("least damped vibration", r.vibration);
-  // With exact models the full spectrum also holds the open-loop plant poles (the rigid z = 1
-  // among them) that no controller moves; the verdict is on the nominal loop.
-  const auto& listed = r.exact_models ? r.nominal_poles : r.poles;
-  std::printf("%-28s %zu of %zu (largest |p| first):\n", r.exact_models ? "nominal poles" : "poles",
-              listed.size(), r.poles.size());
-  const std::size_t shown = listed.size() < 12 ? listed.size() : 12;
+  print_mode("dominant vibration (tip)", r.dominant_vibration, true);
+  print_mode("least damped vibration", r.vibration, false);
+  if (r.exact_models) {
+    // The rest of the spectrum is the plant's own: the mismatch e = x - M xh follows it.
+    std::printf(
+        "%-28s %zu of the %zu poles, radius %.6f; the other %zu are the plant's "
+        "open-loop poles, which a model mismatch follows\n",
+        "nominal loop (exact models)", r.nominal_poles.size(), r.poles.size(),
+        r.nominal_poles.empty() ? 0.0 : std::abs(r.nominal_poles.front()),
+        r.poles.size() - r.nominal_poles.size());
+  }
+  if (marginal > 0) {
+    std::printf("marginal poles (|p| = 1, not in the radius):\n");
+    for (const mpc::MarginalPole& m : r.marginal_poles) {
+      print_pole(m.pole);
+      std::printf("  %s\n", m.cause.c_str());
+    }
+  }
+  constexpr std::size_t kShown = 12;
+  const std::size_t shown = std::min(kShown, r.counted_poles.size());
+  std::printf("poles in the radius, largest |p| first (%zu of %zu%s):\n", shown,
+              r.counted_poles.size(), shown < r.counted_poles.size() ? "; --json lists all" : "");
   for (std::size_t i = 0; i < shown; ++i) {
-    const auto& p = listed[i];
-    std::printf("  %+.6f %+.6fi  |p| %.6f\n", p.real(), p.imag(), std::abs(p));
+    print_pole(r.counted_poles[i]);
+    std::printf("\n");
   }
   if (identified) {
     std::printf(

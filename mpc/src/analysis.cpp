@@ -48,21 +48,31 @@ double spectral_radius_of(const std::vector<std::complex<double>>& poles) {
   return r;
 }
 
-/// The oscillatory pair above kVibrationMinFreqHz that is least damped (smallest zeta) or, with
-/// `by_modulus`, decays slowest (largest |p|).
-std::optional<VibrationMode> pick_vibration(const std::vector<std::complex<double>>& poles,
-                                            double ts_s, bool by_modulus) {
+/// One pole of each conjugate pair above kVibrationMinFreqHz and damped less than
+/// kVibrationMaxDampingPct; real poles (negative ones included) are not vibration.
+bool is_vibration(std::complex<double> p, double ts_s) noexcept {
+  if (!(p.imag() > 0.0)) return false;
+  const VibrationMode m = pole_mode(p, ts_s);
+  return m.natural_freq_hz > kVibrationMinFreqHz && m.damping_pct < kVibrationMaxDampingPct;
+}
+
+/// The pair counted as vibration (is_vibration) that is least damped (smallest zeta).
+std::optional<VibrationMode> least_damped(const std::vector<std::complex<double>>& poles,
+                                          double ts_s) {
   std::optional<VibrationMode> best;
   for (const auto& p : poles) {
-    // One pole of each conjugate pair; real poles (negative ones included) are not vibration.
-    if (!(p.imag() > 0.0)) continue;
+    if (!is_vibration(p, ts_s)) continue;
     const VibrationMode m = pole_mode(p, ts_s);
-    if (m.freq_hz <= kVibrationMinFreqHz) continue;
-    const bool better = !best || (by_modulus ? std::abs(p) > std::abs(best->pole)
-                                             : m.damping_pct < best->damping_pct);
-    if (better) best = m;
+    if (!best || m.damping_pct < best->damping_pct) best = m;
   }
   return best;
+}
+
+/// sum_{k<K} (p q*)^k for |p q*| possibly 1 (then K).
+std::complex<double> geometric_sum(std::complex<double> r, double K) {
+  const std::complex<double> one(1.0, 0.0);
+  if (std::abs(one - r) < 1e-12) return {K, 0.0};
+  return (one - std::pow(r, K)) / (one - r);
 }
 
 /// Embedding M (n_p x n_c) of a model in the plant: M Ah^k Bh = Ap^k Bp_c for k < K by least
@@ -108,8 +118,85 @@ VibrationMode pole_mode(std::complex<double> p, double ts_s) noexcept {
   const double wn = std::abs(s);
   VibrationMode m;
   m.pole = p;
-  m.freq_hz = wn / (2.0 * std::numbers::pi);
+  m.damped_freq_hz = std::abs(s.imag()) / (2.0 * std::numbers::pi);
+  m.natural_freq_hz = wn / (2.0 * std::numbers::pi);
   m.damping_pct = wn > 0.0 ? -100.0 * s.real() / wn : 0.0;
+  return m;
+}
+
+std::optional<VibrationMode> dominant_vibration(const Eigen::MatrixXd& A, const Eigen::VectorXd& b,
+                                                const Eigen::RowVectorXd& c, double ts_s) {
+  const Eigen::Index n = A.rows();
+  if (A.cols() != n || b.size() != n || c.size() != n || !(ts_s > 0.0)) {
+    std::ostringstream os;
+    os << "dominant_vibration: A (" << A.rows() << " x " << A.cols() << "), b (" << b.size()
+       << "), c (" << c.size() << ") must be n x n, n, 1 x n, and Ts (" << ts_s << ") > 0";
+    throw std::invalid_argument(os.str());
+  }
+  if (n == 0) return std::nullopt;
+  const Eigen::EigenSolver<Eigen::MatrixXd> es(A, true);
+  if (es.info() != Eigen::Success) {
+    throw std::invalid_argument("dominant_vibration: eigen-decomposition of the " +
+                                std::to_string(n) + "-state loop failed");
+  }
+  const Eigen::VectorXcd& lambda = es.eigenvalues();
+  const Eigen::MatrixXcd V = es.eigenvectors();
+  // Left eigenvectors: the rows of V^-1. u_i^T b for every i at once.
+  const Eigen::VectorXcd ub = V.partialPivLu().solve(b.cast<std::complex<double>>());
+  const Eigen::RowVectorXcd cv = c.cast<std::complex<double>>() * V;
+  const std::complex<double> one(1.0, 0.0);
+
+  // The oscillatory poles, grouped into clusters of near-equal poles.
+  std::vector<Eigen::Index> osc;
+  for (Eigen::Index i = 0; i < n; ++i) {
+    if (is_vibration(lambda(i), ts_s)) osc.push_back(i);
+  }
+  if (osc.empty()) return std::nullopt;
+  std::vector<std::complex<double>> rho(osc.size());
+  for (std::size_t k = 0; k < osc.size(); ++k) {
+    const Eigen::Index i = osc[k];
+    rho[k] = cv(i) * ub(i) / (lambda(i) - one);
+  }
+  std::vector<int> cluster(osc.size(), -1);
+  int clusters = 0;
+  for (std::size_t k = 0; k < osc.size(); ++k) {
+    if (cluster[k] >= 0) continue;
+    cluster[k] = clusters;
+    for (std::size_t l = k + 1; l < osc.size(); ++l) {
+      if (cluster[l] < 0 && std::abs(lambda(osc[k]) - lambda(osc[l])) < kPoleClusterTolerance) {
+        cluster[l] = clusters;
+      }
+    }
+    ++clusters;
+  }
+  // Energy of each cluster's term sum_j rho_j p_j^k over the window: sum over pairs (j, l) of
+  // rho_j conj(rho_l) sum_k (p_j conj(p_l))^k.
+  const double K = std::ceil(kTipEnergyWindowS / ts_s);
+  std::vector<double> energy(static_cast<std::size_t>(clusters), 0.0);
+  std::vector<std::size_t> lead(static_cast<std::size_t>(clusters), 0);
+  std::vector<double> lead_energy(static_cast<std::size_t>(clusters), -1.0);
+  for (std::size_t k = 0; k < osc.size(); ++k) {
+    const auto ck = static_cast<std::size_t>(cluster[k]);
+    for (std::size_t l = 0; l < osc.size(); ++l) {
+      if (cluster[l] != cluster[k]) continue;
+      const std::complex<double> e =
+          rho[k] * std::conj(rho[l]) * geometric_sum(lambda(osc[k]) * std::conj(lambda(osc[l])), K);
+      energy[ck] += e.real();
+      if (l == k && e.real() > lead_energy[ck]) {
+        lead_energy[ck] = e.real();
+        lead[ck] = k;
+      }
+    }
+  }
+  double total = 0.0;
+  std::size_t best = 0;
+  for (std::size_t q = 0; q < energy.size(); ++q) {
+    energy[q] = std::max(energy[q], 0.0);
+    total += energy[q];
+    if (energy[q] > energy[best]) best = q;
+  }
+  VibrationMode m = pole_mode(lambda(osc[lead[best]]), ts_s);
+  m.tip_energy_share = total > 0.0 ? energy[best] / total : 0.0;
   return m;
 }
 
@@ -118,6 +205,19 @@ namespace {
 const DisturbanceObserver* observer_of(const std::vector<ControllerObserver>& observers,
                                        std::size_t c) noexcept {
   return observers.empty() ? nullptr : observers[c].observer.get();
+}
+
+/// Why a model integrator state of controller c gives a marginal pole, in words.
+std::string offset_cause(const SchemeController& ctrl, std::size_t c, bool observer) {
+  auto names = [](const std::vector<int>& v, const char* zero, const char* one) {
+    std::string out;
+    for (const int i : v) out += (out.empty() ? "" : ", ") + std::string(i == 0 ? zero : one);
+    return out;
+  };
+  return "integrator of controller " + std::to_string(c + 1) + "'s model (" +
+         names(ctrl.cvs, "theta", "vib") + " <- " + names(ctrl.mvs, "v_m", "v_p") +
+         "): the model's absolute angle, which the bias correction" +
+         (observer ? " and the observer's integrator take" : " takes") + " out; no move acts on it";
 }
 
 /// build_closed_loop on the scheme's DmcModels (build_scheme_models), built once by the caller.
@@ -385,15 +485,16 @@ AnalysisResult analyze_models(const ControllerParams& params, const std::vector<
       // Only a verified eigenvector is taken out.
       if ((L.A * v - v).cwiseAbs().maxCoeff() <= kUnitColumnTolerance * scale * v.norm()) {
         offsets.push_back(v);
+        res.marginal_poles.push_back(
+            {std::complex<double>(1.0, 0.0), offset_cause(ctrls[c], c, o != nullptr)});
       }
     }
   }
   // span(V) is invariant (A V = V), so with Q = [Q1 Q2] orthonormal and range(Q1) = span(V),
   // Q^T A Q is block upper triangular and Q2^T A Q2 holds the rest of the spectrum. For a unit
   // vector e_q this is deleting row and column q.
-  std::vector<std::complex<double>> quotient;
   if (offsets.empty()) {
-    quotient = res.poles;
+    res.counted_poles = res.poles;
   } else {
     Eigen::MatrixXd Vm(N, static_cast<Eigen::Index>(offsets.size()));
     for (std::size_t j = 0; j < offsets.size(); ++j) {
@@ -402,21 +503,29 @@ AnalysisResult analyze_models(const ControllerParams& params, const std::vector<
     const Eigen::HouseholderQR<Eigen::MatrixXd> qr(Vm);
     const Eigen::MatrixXd Q = qr.householderQ();
     const Eigen::MatrixXd Q2 = Q.rightCols(N - Vm.cols());
-    quotient = sorted_eigenvalues(Q2.transpose() * L.A * Q2);
+    res.counted_poles = sorted_eigenvalues(Q2.transpose() * L.A * Q2);
   }
+  // Every pole is either counted or marginal, so the radius covers the whole loop.
+  res.spectral_radius = spectral_radius_of(res.counted_poles);
+  res.stable = res.spectral_radius < 1.0 - kStabilityMargin;
 
+  // The tip row of the plant (the vibration sensor if none is given).
+  const Eigen::RowVectorXd tip = plant.tip.size() == np ? plant.tip : plant.C.row(1);
+  const Eigen::VectorXd b_sp = L.B.col(0);  // the V_theta setpoint step
   if (res.exact_models) {
+    // The nominal loop in the reduced coordinates z (x = T_top z): e = 0 stays 0 under the
+    // setpoint, so the tip's response lives there entirely.
     const Eigen::MatrixXd Ared = L.A.bottomRows(nr) * T;
     res.nominal_poles = sorted_eigenvalues(Ared);
-    res.spectral_radius = spectral_radius_of(res.nominal_poles);
+    res.vibration = least_damped(res.nominal_poles, ts_s);
+    res.dominant_vibration = dominant_vibration(Ared, b_sp.tail(nr), tip * T.topRows(np), ts_s);
   } else {
     res.nominal_poles = res.poles;
-    res.spectral_radius = spectral_radius_of(quotient);
+    res.vibration = least_damped(res.counted_poles, ts_s);
+    Eigen::RowVectorXd tip_x = Eigen::RowVectorXd::Zero(N);
+    tip_x.head(np) = tip;
+    res.dominant_vibration = dominant_vibration(L.A, b_sp, tip_x, ts_s);
   }
-  const std::vector<std::complex<double>>& judged = res.exact_models ? res.nominal_poles : quotient;
-  res.vibration = pick_vibration(judged, ts_s, false);
-  res.dominant_vibration = pick_vibration(judged, ts_s, true);
-  res.stable = res.spectral_radius < 1.0 - kStabilityMargin;
   res.realizations = std::move(realizations);
   return res;
 }

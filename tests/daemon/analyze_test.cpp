@@ -120,7 +120,13 @@ TEST(StabilityGate, AnalyzeJsonReportsTheVerdictAndTheDominantVibration) {
   EXPECT_EQ(good.code, 0) << good.out;
   EXPECT_NE(good.out.find("\"stable\":true"), std::string::npos) << good.out;
   EXPECT_NE(good.out.find("\"vibration\":{\"freq_hz\":"), std::string::npos) << good.out;
+  EXPECT_NE(good.out.find("\"damped_freq_hz\":"), std::string::npos) << good.out;
+  EXPECT_NE(good.out.find("\"natural_freq_hz\":"), std::string::npos) << good.out;
   EXPECT_NE(good.out.find("\"poles\":[{\"re\":"), std::string::npos) << good.out;
+  // The rigid-body offset is listed apart, with its cause.
+  EXPECT_NE(good.out.find("\"marginal_poles\":[{\"re\":1,\"im\":0,\"cause\":\"integrator"),
+            std::string::npos)
+      << good.out;
   // lab-rig (the default preset) ships the observer correction, and it is the loop analysed.
   EXPECT_NE(good.out.find("\"correction_modelled\":\"observer\""), std::string::npos) << good.out;
   EXPECT_NE(good.out.find("\"observers\":1"), std::string::npos) << good.out;

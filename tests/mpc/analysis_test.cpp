@@ -33,7 +33,7 @@ constexpr SchemeKind kAllSchemes[] = {SchemeKind::kNC, SchemeKind::kMC, SchemeKi
 
 DiscretePlant discrete(const hal::BeamModel& m) {
   const hal::ZohPlant z = hal::discretise_zoh(m.A(), m.B(), kTs);
-  return DiscretePlant{z.Ad, z.Bd, m.C()};
+  return DiscretePlant{z.Ad, z.Bd, m.C(), m.tip_row()};
 }
 
 /// The plant the models do not describe: a 20 % heavier hub and twice the modal damping.
@@ -458,13 +458,16 @@ TEST_F(AnalysisTest, DominantVibrationPoleMatchesTheLogDecrementOfTheSimulatedTi
     const LogDecrement m = log_decrement(run.tip, 1000);
     const double zeta = v.damping_pct / 100.0;
     EXPECT_NEAR(m.zeta, zeta, kZetaRelTolerance * zeta) << to_string(kind);
-    const double fd = v.freq_hz * std::sqrt(1.0 - zeta * zeta);
-    EXPECT_NEAR(m.damped_freq_hz, fd, kFreqRelTolerance * fd) << to_string(kind);
+    EXPECT_NEAR(m.damped_freq_hz, v.damped_freq_hz, kFreqRelTolerance * v.damped_freq_hz)
+        << to_string(kind);
+    EXPECT_NEAR(v.damped_freq_hz, v.natural_freq_hz * std::sqrt(1.0 - zeta * zeta),
+                1e-9 * v.natural_freq_hz)
+        << to_string(kind);
   }
   // Under PC the dominant pole is also the least damped one: the first beam mode at 1.67 Hz.
   const AnalysisResult& pc = defaults(SchemeKind::kPC);
   EXPECT_EQ(pc.vibration->pole, pc.dominant_vibration->pole);
-  EXPECT_NEAR(pc.vibration->freq_hz, 1.668, 0.01);
+  EXPECT_NEAR(pc.vibration->natural_freq_hz, 1.668, 0.01);
 }
 
 TEST_F(AnalysisTest, MismatchedModelsAreJudgedWithoutTheRigidBodyOffset) {
@@ -474,10 +477,156 @@ TEST_F(AnalysisTest, MismatchedModelsAreJudgedWithoutTheRigidBodyOffset) {
   EXPECT_FALSE(a.exact_models);
   EXPECT_GT(a.embedding_residual, kEmbeddingTolerance);
   EXPECT_EQ(a.nominal_poles, a.poles);
-  // The model's integrator gives an eigenvalue at 1 whatever the plant; it is left out.
+  // The model's integrator gives an eigenvalue at 1 whatever the plant; it is listed apart,
+  // with its cause, and left out of the radius.
   EXPECT_NEAR(std::abs(a.poles.front() - 1.0), 0.0, kStabilityMargin);
+  ASSERT_EQ(a.marginal_poles.size(), 1u);
+  EXPECT_NE(a.marginal_poles[0].cause.find("integrator of controller 1"), std::string::npos);
+  EXPECT_EQ(a.counted_poles.size() + 1, a.poles.size());
   EXPECT_LT(a.spectral_radius, 1.0 - kStabilityMargin);
   EXPECT_TRUE(a.stable);
+}
+
+// The radius and the lists agree: every closed-loop pole is counted in the radius or listed as
+// marginal (|p| = 1, with a cause), the radius is the largest counted |p|, and the counted
+// poles are the spectrum without the marginal ones (checked against the full eigenvalues).
+TEST_F(AnalysisTest, SpectralRadiusCoversEveryPoleButTheListedMarginalOnes) {
+  for (const SchemeKind kind : kAllSchemes) {
+    const AnalysisResult& a = defaults(kind);
+    ASSERT_EQ(a.counted_poles.size() + a.marginal_poles.size(), a.poles.size()) << to_string(kind);
+    ASSERT_FALSE(a.counted_poles.empty());
+    EXPECT_EQ(a.spectral_radius, std::abs(a.counted_poles.front())) << to_string(kind);
+    for (const MarginalPole& m : a.marginal_poles) {
+      EXPECT_NEAR(std::abs(m.pole), 1.0, kStabilityMargin) << to_string(kind);
+      EXPECT_FALSE(m.cause.empty());
+    }
+    // Removing one eigenvalue 1 per marginal pole from the full spectrum leaves the counted ones.
+    std::vector<std::complex<double>> rest = a.poles;
+    for (std::size_t k = 0; k < a.marginal_poles.size(); ++k) {
+      const auto one = std::min_element(rest.begin(), rest.end(), [](auto x, auto y) {
+        return std::abs(x - 1.0) < std::abs(y - 1.0);
+      });
+      rest.erase(one);
+    }
+    expect_same_spectrum(a.counted_poles, rest, kDoublePoleTolerance, to_string(kind));
+    // With exact models the radius is the nominal loop's here: the plant's own poles that the
+    // mismatch follows decay faster (the 10 Hz beam mode at |p| 0.9933).
+    ASSERT_TRUE(a.exact_models);
+    EXPECT_NEAR(a.spectral_radius, std::abs(a.nominal_poles.front()), kSpectrumTolerance)
+        << to_string(kind);
+  }
+}
+
+/// A 2 x 2 rotation block r [cos w, -sin w; sin w, cos w]: the pole pair r e^(+-j w).
+Eigen::Matrix2d pole_pair(double r, double f_hz) {
+  const double w = 2.0 * std::numbers::pi * f_hz * kTs;
+  Eigen::Matrix2d m;
+  m << std::cos(w), -std::sin(w), std::sin(w), std::cos(w);
+  return r * m;
+}
+
+// The dominant pole is the one the tip carries, not the slowest: a slow pair (|p| 0.9995) that
+// the output does not see next to a faster one (|p| 0.99) that it does. Its energy equals that
+// of the simulated transient, the only oscillation in the output.
+TEST(DominantVibrationTest, IsThePoleTheOutputCarriesNotTheSlowestOne) {
+  Eigen::MatrixXd A = Eigen::MatrixXd::Zero(5, 5);
+  A.block(0, 0, 2, 2) = pole_pair(0.9995, 2.5);  // slowest: excited, not seen
+  A.block(2, 2, 2, 2) = pole_pair(0.99, 1.6);    // seen
+  A(4, 4) = 0.995;                               // a slow real pole, not vibration
+  Eigen::VectorXd b(5);
+  b << 1.0, 0.3, 0.7, -0.2, 1.0;
+  Eigen::RowVectorXd c(5);
+  c << 0.0, 0.0, 1.0, 0.5, 2.0;
+  const std::optional<VibrationMode> m = dominant_vibration(A, b, c, kTs);
+  ASSERT_TRUE(m.has_value());
+  EXPECT_NEAR(std::abs(m->pole), 0.99, 1e-12);
+  EXPECT_NEAR(m->damped_freq_hz, 1.6, 1e-9);
+  EXPECT_NEAR(m->tip_energy_share, 1.0, 1e-12);  // the unseen pair carries nothing
+  // Seen instead: the slow pair is chosen.
+  c << 1.0, 0.0, 0.0, 0.0, 2.0;
+  EXPECT_NEAR(std::abs(dominant_vibration(A, b, c, kTs)->pole), 0.9995, 1e-12);
+
+  // Both seen, the slow pair weakly: the choice follows the tip energy over the window that a
+  // simulation of each pair's own transient gives (its output minus the final value, squared
+  // and summed over 15 s), and so does the share, to within the cross term of the conjugate
+  // pair that the share leaves out (|sum p^2k| / sum |p|^2k, 0.1 at 1.6 Hz and |p| 0.99).
+  c << 0.05, 0.0, 1.0, 0.5, 2.0;
+  const int K = static_cast<int>(std::ceil(kTipEnergyWindowS / kTs));
+  double simulated[2] = {0.0, 0.0};
+  for (int pair = 0; pair < 2; ++pair) {
+    const Eigen::Matrix2d Ap = A.block(2 * pair, 2 * pair, 2, 2);
+    const Eigen::Vector2d bp = b.segment(2 * pair, 2);
+    const Eigen::RowVector2d cp = c.segment(2 * pair, 2);
+    const Eigen::Vector2d x_end = (Eigen::Matrix2d::Identity() - Ap).inverse() * bp;
+    Eigen::Vector2d x = Eigen::Vector2d::Zero();
+    for (int k = 0; k < K; ++k) {
+      const double e = cp.dot(x - x_end);
+      simulated[pair] += e * e;
+      x = Ap * x + bp;
+    }
+  }
+  ASSERT_GT(simulated[1], 2.0 * simulated[0]);  // the case is not a near tie
+  const std::optional<VibrationMode> both = dominant_vibration(A, b, c, kTs);
+  ASSERT_TRUE(both.has_value());
+  EXPECT_NEAR(std::abs(both->pole), 0.99, 1e-12);
+  EXPECT_NEAR(both->tip_energy_share, simulated[1] / (simulated[0] + simulated[1]), 0.1);
+  // Shapes are checked.
+  EXPECT_THROW((void)dominant_vibration(A, b.head(4), c, kTs), std::invalid_argument);
+}
+
+// A pair damped beyond 1 / sqrt(2) is not vibration, however much of the output it carries
+// (the quasi-static bending of a rotation): 2 Hz at 90 % beside 1.6 Hz at 5 %.
+TEST(DominantVibrationTest, HeavilyDampedPairsAreNotVibration) {
+  auto pair_of = [](double f_hz, double zeta) {
+    const double wn = 2.0 * std::numbers::pi * f_hz;
+    const std::complex<double> p =
+        std::exp(std::complex<double>(-zeta * wn, wn * std::sqrt(1.0 - zeta * zeta)) * kTs);
+    return pole_pair(std::abs(p), std::arg(p) / (2.0 * std::numbers::pi * kTs));
+  };
+  Eigen::MatrixXd A = Eigen::MatrixXd::Zero(4, 4);
+  A.block(0, 0, 2, 2) = pair_of(2.0, 0.9);
+  A.block(2, 2, 2, 2) = pair_of(1.6, 0.05);
+  const Eigen::VectorXd b = Eigen::VectorXd::Ones(4);
+  Eigen::RowVectorXd c(4);
+  c << 100.0, 0.0, 1.0, 0.0;
+  const std::optional<VibrationMode> m = dominant_vibration(A, b, c, kTs);
+  ASSERT_TRUE(m.has_value());
+  EXPECT_NEAR(m->damping_pct, 5.0, 1e-9);
+  EXPECT_NEAR(m->natural_freq_hz, 1.6, 1e-9);
+}
+
+// analyze on a plant whose slowest oscillatory pole has no tip residue: a 3 Hz mode at
+// |p| 0.9998 that no input moves and no output or the tip sees, beside the beam (with models that
+// do not match it, so the full loop is judged). The radius counts it; the dominant vibration is
+// the beam's first mode under NC, as the tip shows it (1.6-1.7 Hz).
+TEST_F(AnalysisTest, DominantPoleIgnoresASlowerPoleWithoutTipResidue) {
+  const hal::BeamModel beam = mismatched_beam();
+  const DiscretePlant base = discrete(beam);
+  const Eigen::Index n = base.A.rows();
+  DiscretePlant p;
+  p.A = Eigen::MatrixXd::Zero(n + 2, n + 2);
+  p.A.topLeftCorner(n, n) = base.A;
+  p.A.bottomRightCorner(2, 2) = pole_pair(0.9998, 3.0);
+  p.B = Eigen::MatrixXd::Zero(n + 2, 2);
+  p.B.topRows(n) = base.B;
+  p.C = Eigen::MatrixXd::Zero(2, n + 2);
+  p.C.leftCols(n) = base.C;
+  p.tip = Eigen::RowVectorXd::Zero(n + 2);
+  p.tip.head(n) = beam.tip_row();
+  const AnalysisResult a = analyze(params_for(SchemeKind::kNC), *models_, kTs, p,
+                                   defaults(SchemeKind::kNC).realizations);
+  ASSERT_FALSE(a.exact_models);
+  EXPECT_NEAR(a.spectral_radius, 0.9998, 1e-9);  // counted, and the slowest
+  // The slowest oscillatory pole is the extra one: the old choice by |p| would report it.
+  std::complex<double> slowest{0.0, 0.0};
+  for (const auto& q : a.counted_poles) {
+    if (q.imag() > 0.0 && std::abs(q) > std::abs(slowest)) slowest = q;
+  }
+  EXPECT_NEAR(pole_mode(slowest, kTs).damped_freq_hz, 3.0, 1e-9);
+  ASSERT_TRUE(a.dominant_vibration.has_value());
+  EXPECT_GT(a.dominant_vibration->damped_freq_hz, 1.55);
+  EXPECT_LT(a.dominant_vibration->damped_freq_hz, 1.75);
+  EXPECT_GT(a.dominant_vibration->tip_energy_share, 0.5);
 }
 
 TEST(PoleModeTest, RecoversFrequencyAndDampingOfAContinuousPole) {
@@ -486,7 +635,8 @@ TEST(PoleModeTest, RecoversFrequencyAndDampingOfAContinuousPole) {
   const double wn = 2.0 * std::numbers::pi * f;
   const std::complex<double> s(-zeta * wn, wn * std::sqrt(1.0 - zeta * zeta));
   const VibrationMode m = pole_mode(std::exp(s * kTs), kTs);
-  EXPECT_NEAR(m.freq_hz, f, 1e-12);
+  EXPECT_NEAR(m.natural_freq_hz, f, 1e-12);
+  EXPECT_NEAR(m.damped_freq_hz, f * std::sqrt(1.0 - zeta * zeta), 1e-12);
   EXPECT_NEAR(m.damping_pct, 100.0 * zeta, 1e-10);
 }
 

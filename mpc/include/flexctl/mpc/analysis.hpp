@@ -42,12 +42,23 @@
 /// eigenvector of Acl with eigenvalue 1 for any plant: the model's absolute angle, which the
 /// bias correction removes. With an observer the offset also enters r, and the observer's own
 /// integrator takes it up: e_q minus the observer integrator state with the same output is the
-/// eigenvector. Stability is judged with these eigenvalues taken out, by an orthogonal
-/// deflation of the verified eigenvectors (for a unit column e_q, deleting row and column q).
+/// eigenvector. These marginal eigenvalues (|p| = 1, no controller acts on them) are reported
+/// apart, each with its cause; the spectral radius is that of every other closed-loop pole, by
+/// an orthogonal deflation of the verified eigenvectors (for a unit column e_q, deleting row and
+/// column q). With exact models it therefore covers the nominal poles and the plant's open-loop
+/// poles that the mismatch e follows, less the rigid z = 1 that the offset is.
+///
+/// Dominant vibration. Of the oscillatory pole pairs, the one whose term carries the most energy
+/// of the tip deflection in the response to a setpoint step over Table 4's 15 s: with
+/// X(k) = sum_i v_i (u_i^T b) (1 - p_i^k) / (1 - p_i), the pair's term is rho_i p_i^k with
+/// rho_i = (c v_i)(u_i^T b) / (p_i - 1), c the tip row. The slowest-decaying pair can be a mode
+/// that no input moves or the tip does not see; its rho is then 0.
 
 #include <Eigen/Core>
 #include <complex>
+#include <numbers>
 #include <optional>
+#include <string>
 #include <vector>
 
 #include "flexctl/mpc/dmc_model.hpp"
@@ -64,6 +75,9 @@ struct DiscretePlant {
   Eigen::MatrixXd A;  ///< n x n
   Eigen::MatrixXd B;  ///< n x 2
   Eigen::MatrixXd C;  ///< 2 x n
+  /// 1 x n: the tip deflection w(L) [m] from x, by which the dominant vibration is chosen;
+  /// empty: the vibration output C.row(1) stands in.
+  Eigen::RowVectorXd tip;
 };
 
 /// The closed loop X+ = A X + B y_sp, X = [x_plant; xh_1; ...; xh_C; xo_c...; u_prev] (xo: the
@@ -92,19 +106,50 @@ struct ClosedLoop {
                                            const std::vector<Realization>& realizations,
                                            const std::vector<ControllerObserver>& observers = {});
 
-/// The least-damped oscillatory closed-loop pole pair.
+/// An oscillatory closed-loop pole pair, with s = ln p / Ts.
 struct VibrationMode {
-  double freq_hz = 0.0;       ///< natural frequency |ln p| / (2 pi Ts) [Hz]
-  double damping_pct = 0.0;   ///< 100 * zeta, zeta = -Re(ln p) / |ln p| [%]
-  std::complex<double> pole;  ///< the pole with positive imaginary part (z-plane)
+  double damped_freq_hz = 0.0;   ///< damped frequency Im(s) / (2 pi) [Hz], what a trace shows
+  double natural_freq_hz = 0.0;  ///< natural frequency |s| / (2 pi) [Hz]
+  double damping_pct = 0.0;      ///< 100 * zeta, zeta = -Re(s) / |s| [%]
+  std::complex<double> pole;     ///< the pole with positive imaginary part (z-plane)
+  /// Share of the tip's oscillatory energy in a setpoint step that this pair carries, in [0, 1]
+  /// (cross terms between pairs left out); 0 where not computed (pole_mode).
+  double tip_energy_share = 0.0;
 };
 
-/// Frequency and damping of a z-plane pole sampled at ts_s (s = ln p / Ts).
+/// Frequencies and damping of a z-plane pole sampled at ts_s (s = ln p / Ts).
 [[nodiscard]] VibrationMode pole_mode(std::complex<double> p, double ts_s) noexcept;
+
+/// Response window over which dominant_vibration weighs a pole pair's tip energy: Table 4's
+/// 15 s [s].
+inline constexpr double kTipEnergyWindowS = 15.0;
+/// Poles closer than this in the z-plane are weighed as one term: their eigenvectors are nearly
+/// parallel, so their residues are large and opposite while their sum is not.
+inline constexpr double kPoleClusterTolerance = 1e-3;
+
+/// The oscillatory pole pair (above kVibrationMinFreqHz, damped less than
+/// kVibrationMaxDampingPct) that carries the most energy of c X(k)
+/// in the step response of X(k+1) = A X(k) + b from rest over kTipEnergyWindowS (see the file
+/// comment), its tip_energy_share set; empty if A has no such pair. A is n x n, b n, c 1 x n.
+/// @throws std::invalid_argument on mismatched shapes or a failed eigen-decomposition.
+[[nodiscard]] std::optional<VibrationMode> dominant_vibration(const Eigen::MatrixXd& A,
+                                                              const Eigen::VectorXd& b,
+                                                              const Eigen::RowVectorXd& c,
+                                                              double ts_s);
+
+/// A closed-loop pole on the unit circle that no controller acts on, and why it is there.
+struct MarginalPole {
+  std::complex<double> pole;
+  std::string cause;  ///< which integrator of which controller's model, in words
+};
 
 /// Minimum natural frequency of a pole pair counted as vibration [Hz]: below the first beam
 /// mode (~2 Hz) and above the slow motion of the rotation (PDT tau 2.5 s = 0.06 Hz).
 inline constexpr double kVibrationMinFreqHz = 0.3;
+/// Maximum damping of a pole pair counted as vibration [%]: above 1 / sqrt(2) a pair has no
+/// resonance and overshoots by under 5 %; such pairs carry the tip's quasi-static bending during
+/// the rotation, not a vibration (lab-rig MP has one at 94 % with a third of the tip's energy).
+inline constexpr double kVibrationMaxDampingPct = 100.0 / std::numbers::sqrt2;
 /// A loop is stable when its spectral radius is below 1 - kStabilityMargin.
 inline constexpr double kStabilityMargin = 1e-9;
 /// Relative residual below which a controller's model counts as embedded in the plant. ERA
@@ -114,23 +159,27 @@ inline constexpr double kEmbeddingTolerance = 1e-5;
 
 /// Result of `analyze`.
 struct AnalysisResult {
-  std::vector<std::complex<double>> poles;  ///< full closed-loop spectrum, |p| descending
+  std::vector<std::complex<double>> poles;  ///< every closed-loop pole, |p| descending
+  /// The poles of `poles` on the unit circle that come from model integrators no controller acts
+  /// on (the rigid-body offset, see the file comment), each with its cause.
+  std::vector<MarginalPole> marginal_poles;
+  /// `poles` without `marginal_poles`, |p| descending: what spectral_radius is the radius of.
+  std::vector<std::complex<double>> counted_poles;
   /// Spectrum of the loop on the invariant e = 0 subspace when `exact_models`, |p| descending;
-  /// otherwise equal to `poles`.
+  /// otherwise equal to `poles`. (With exact models, `poles` is these and the plant's open-loop
+  /// poles, which the mismatch e follows.)
   std::vector<std::complex<double>> nominal_poles;
   /// Every controller's model embeds in the plant (worst residual below kEmbeddingTolerance).
   bool exact_models = false;
   double embedding_residual = 0.0;  ///< worst relative residual of the embeddings M_c
-  /// exact_models: the nominal spectral radius; otherwise the radius of the full loop without
-  /// the rigid-body offset eigenvalues (see the file comment).
-  double spectral_radius = 0.0;
-  bool stable = false;  ///< spectral_radius < 1 - kStabilityMargin
-  /// Least-damped pole pair (smallest zeta) above kVibrationMinFreqHz among the nominal poles
-  /// (or, for mismatched models, the full poles without the rigid-body offset); empty if none.
-  /// Often a high beam mode no scheme touches (27 Hz at ~1 % on the paper plant).
+  double spectral_radius = 0.0;     ///< max |p| over counted_poles
+  bool stable = false;              ///< spectral_radius < 1 - kStabilityMargin
+  /// Least-damped pole pair (smallest zeta) counted as vibration among the nominal poles
+  /// (or, for mismatched models, counted_poles); empty if none. Often a high beam mode no scheme
+  /// touches (27 Hz at ~1 % on the paper plant).
   std::optional<VibrationMode> vibration;
-  /// Slowest-decaying pole pair (largest |p|) above kVibrationMinFreqHz, from the same set: the
-  /// oscillation that dominates a response, i.e. what a log decrement of the tip measures.
+  /// The pole pair that dominates the tip in a setpoint step (dominant_vibration on the nominal
+  /// loop, or on the full loop for mismatched models): what a log decrement of the tip measures.
   std::optional<VibrationMode> dominant_vibration;
   std::vector<Realization> realizations;  ///< one per controller, scheme_controllers order
   /// Controllers whose observer correction is in the loop (params.correction = observer).
