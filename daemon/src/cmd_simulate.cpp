@@ -8,8 +8,12 @@
 #include <exception>
 #include <filesystem>
 #include <iostream>
+#include <map>
+#include <sstream>
 #include <stdexcept>
+#include <string>
 #include <thread>
+#include <utility>
 #include <vector>
 
 #include "flexctl/daemon/commands.hpp"
@@ -24,22 +28,118 @@ namespace flexctl::daemon {
 
 namespace {
 
-/// Hassan et al. 2007, Table 4 (simulation): max tip after 15 s [mm], damping within 15 s [%].
+/// One row of the paper's results: max tip after 15 s [mm], damping within 15 s [%].
 struct PaperRow {
   mpc::SchemeKind scheme;
   double tip_mm;
   double damping_pct;
 };
-constexpr PaperRow kPaperTable4[] = {{mpc::SchemeKind::kNC, 7.85, 1.48},
-                                     {mpc::SchemeKind::kMC, 2.04, 2.59},
-                                     {mpc::SchemeKind::kPC, 1.71, 2.58},
-                                     {mpc::SchemeKind::kMP, 0.46, 3.66}};
 
-const PaperRow* paper_row(mpc::SchemeKind k) {
-  for (const PaperRow& r : kPaperTable4) {
+/// A results table of Hassan et al. 2007 and the preset that models its setting.
+struct PaperTable {
+  const char* preset;
+  const char* name;  ///< e.g. "Table 4 (simulation)"
+  PaperRow rows[4];
+};
+
+constexpr PaperTable kPaperTables[] = {
+    {"paper-simulation",
+     "Table 4 (simulation)",
+     {{mpc::SchemeKind::kNC, 7.85, 1.48},
+      {mpc::SchemeKind::kMC, 2.04, 2.59},
+      {mpc::SchemeKind::kPC, 1.71, 2.58},
+      {mpc::SchemeKind::kMP, 0.46, 3.66}}},
+    // Table 5 gives the tip to one digit and the damping as an average over tests.
+    {"lab-rig",
+     "Table 5 (experiment)",
+     {{mpc::SchemeKind::kNC, 5.0, 1.94},
+      {mpc::SchemeKind::kMC, 2.0, 2.39},
+      {mpc::SchemeKind::kPC, 2.0, 2.53},
+      {mpc::SchemeKind::kMP, 0.6, 3.42}}},
+};
+
+/// The paper's table for the preset a configuration starts from; null for another preset.
+const PaperTable* paper_table(const config::Config& cfg) {
+  for (const PaperTable& t : kPaperTables) {
+    if (cfg.preset == t.preset) return &t;
+  }
+  return nullptr;
+}
+
+const PaperRow* paper_row(const PaperTable* t, mpc::SchemeKind k) {
+  if (t == nullptr) return nullptr;
+  for (const PaperRow& r : t->rows) {
     if (r.scheme == k) return &r;
   }
   return nullptr;
+}
+
+/// "a.b.c" -> value of every leaf of config::to_yaml's output (list items as "[i]").
+std::map<std::string, std::string> yaml_leaves(const std::string& yaml) {
+  std::map<std::string, std::string> out;
+  std::vector<std::pair<std::size_t, std::string>> path;  // (indent, key) of open sections
+  std::map<std::string, int> items;                       // list items seen per section path
+  std::istringstream in(yaml);
+  for (std::string line; std::getline(in, line);) {
+    if (const std::size_t c = line.find("  #"); c != std::string::npos) line.resize(c);
+    std::size_t indent = line.find_first_not_of(' ');
+    if (indent == std::string::npos || line[indent] == '#') continue;
+    std::string content = line.substr(indent);
+    while (!path.empty() && path.back().first >= indent) path.pop_back();
+    auto joined = [&] {
+      std::string p;
+      for (const auto& [i, k] : path) p += k + ".";
+      return p;
+    };
+    if (content.rfind("- ", 0) == 0) {
+      const std::string parent = joined();
+      path.emplace_back(indent, "[" + std::to_string(items[parent]++) + "]");
+      content = content.substr(2);
+      indent += 2;
+    }
+    const std::size_t colon = content.find(':');
+    if (colon == std::string::npos) continue;
+    const std::string key = content.substr(0, colon);
+    std::string value = content.substr(colon + 1);
+    value.erase(0, value.find_first_not_of(' '));
+    value.erase(value.find_last_not_of(' ') + 1);
+    if (value.empty()) {
+      path.emplace_back(indent, key);
+    } else {
+      out[joined() + key] = value;
+    }
+  }
+  return out;
+}
+
+/// Keys whose values differ between the configuration and the preset it starts from.
+std::vector<std::string> differences_from_preset(const config::Config& cfg) {
+  config::LoadRequest req;
+  req.preset = cfg.preset;
+  const std::map<std::string, std::string> mine = yaml_leaves(config::to_yaml(cfg));
+  const std::map<std::string, std::string> base = yaml_leaves(config::to_yaml(config::load(req)));
+  std::vector<std::string> keys;
+  for (const auto& [k, v] : mine) {
+    const auto it = base.find(k);
+    if (it == base.end() || it->second != v) keys.push_back(k);
+  }
+  for (const auto& [k, v] : base) {
+    if (mine.find(k) == mine.end()) keys.push_back(k);
+  }
+  return keys;
+}
+
+/// One line saying that the paper's table belongs to the preset, not to this configuration.
+std::string custom_note(const config::Config& cfg, const PaperTable* table) {
+  const std::vector<std::string> keys = differences_from_preset(cfg);
+  if (keys.empty() || table == nullptr) return {};
+  std::string named;
+  for (std::size_t i = 0; i < keys.size() && i < 3; ++i) named += (i ? ", " : "") + keys[i];
+  if (keys.size() > 3) named += ", ...";
+  return "note: custom configuration (" + std::to_string(keys.size()) +
+         (keys.size() == 1 ? " setting differs" : " settings differ") + " from preset " +
+         cfg.preset + ": " + named + "); the paper's " + table->name +
+         " is set beside it as that preset's";
 }
 
 std::vector<mpc::SchemeKind> schemes_of(const std::string& name) {
@@ -57,7 +157,8 @@ std::string fmt_opt(const std::optional<double>& v, const char* f) {
   return buf;
 }
 
-void write_json(const std::vector<SimulationResult>& results) {
+void write_json(const std::vector<SimulationResult>& results, const PaperTable* table,
+                const std::string& note) {
   JsonWriter j;
   j.begin_object().key("runs").begin_array();
   for (const SimulationResult& r : results) {
@@ -85,26 +186,35 @@ void write_json(const std::vector<SimulationResult>& results) {
     j.end_object();
     j.key("qp_max_iterations").value(static_cast<long long>(r.max_qp_iterations));
     j.key("faulted").value(r.faulted);
-    if (const PaperRow* p = paper_row(r.scheme)) {
-      j.key("paper").begin_object().key("tip_max_mm").value(p->tip_mm);
-      j.key("damping_ratio_pct").value(p->damping_pct).end_object();
+    if (const PaperRow* p = paper_row(table, r.scheme)) {
+      j.key("paper").begin_object().key("table").value(table->name);
+      j.key("tip_max_mm").value(p->tip_mm).key("damping_ratio_pct").value(p->damping_pct);
+      j.end_object();
     }
     j.end_object();
   }
-  j.end_array().end_object();
+  j.end_array();
+  if (!note.empty()) j.key("note").value(note);
+  j.end_object();
   std::cout << j.str() << "\n";
 }
 
 void write_table(const config::Config& cfg, const std::vector<SimulationResult>& results,
-                 double duration_s) {
-  std::printf("flexctl simulate: preset %s, Ts %.3g ms, setpoint %.3g deg, %.3g s per scheme\n\n",
+                 double duration_s, const PaperTable* table, const std::string& note) {
+  std::printf("flexctl simulate: preset %s, Ts %.3g ms, setpoint %.3g deg, %.3g s per scheme\n",
               cfg.preset.c_str(), cfg.loop.period_ms, cfg.motion.setpoint_deg, duration_s);
+  if (table != nullptr) {
+    std::printf("beside: Hassan et al. 2007, %s: max tip after 15 s, damping within 15 s\n",
+                table->name);
+  }
+  if (!note.empty()) std::printf("%s\n", note.c_str());
+  std::printf("\n");
   std::printf("%-6s %12s %12s %10s %10s %10s %10s %10s %16s | %11s %10s\n", "scheme", "tip14-15 mm",
               "tip>t98 mm", "damping %", "theta deg", "t98 s", "|v_m| V", "|v_p| V",
               "QP c/lim/max it", "paper tip mm", "paper %");
   for (const SimulationResult& r : results) {
     const RunMetrics& m = r.metrics;
-    const PaperRow* p = paper_row(r.scheme);
+    const PaperRow* p = paper_row(table, r.scheme);
     char qp[48];
     std::snprintf(
         qp, sizeof qp, "%llu/%llu/%d",
@@ -209,10 +319,12 @@ int cmd_simulate(const config::Config& cfg, const SimulateOptions& opt) {
                opt.duration_s, wall_s,
                static_cast<double>(results.size()) * opt.duration_s / wall_s);
 
+  const PaperTable* table = paper_table(cfg);
+  const std::string note = custom_note(cfg, table);
   if (opt.json) {
-    write_json(results);
+    write_json(results, table, note);
   } else {
-    write_table(cfg, results, opt.duration_s);
+    write_table(cfg, results, opt.duration_s, table, note);
   }
   if (!opt.out_dir.empty() && opt.plots) {
     std::vector<std::string> names;

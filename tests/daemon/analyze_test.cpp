@@ -135,6 +135,32 @@ TEST(StabilityGate, AnalyzeJsonReportsTheVerdictAndTheDominantVibration) {
   EXPECT_NE(bias.out.find("\"observers\":0"), std::string::npos) << bias.out;
 }
 
+// simulate sets beside each preset the paper's table of the setting it models: Table 4 for the
+// simulation, Table 5 for the experiment; a configuration that differs from its preset is told
+// so in one line. A 1 s run has no [14, 15] s window: null, not 0.
+TEST(SimulateCli, SetsThePapersTableOfThePresetBesideTheResults) {
+  const Result sim = run("simulate --scheme NC --duration 1 --json --preset paper-simulation");
+  EXPECT_EQ(sim.code, 0) << sim.out;
+  EXPECT_NE(sim.out.find("\"paper\":{\"table\":\"Table 4 (simulation)\",\"tip_max_mm\":7.85,"),
+            std::string::npos)
+      << sim.out;
+  EXPECT_NE(sim.out.find("\"tip_max_14_15_mm\":null"), std::string::npos) << sim.out;
+  EXPECT_EQ(sim.out.find("\"note\""), std::string::npos) << sim.out;
+  const Result rig = run("simulate --scheme MP --duration 1 --json --preset lab-rig");
+  EXPECT_NE(rig.out.find("\"paper\":{\"table\":\"Table 5 (experiment)\",\"tip_max_mm\":0.6,"
+                         "\"damping_ratio_pct\":3.42}"),
+            std::string::npos)
+      << rig.out;
+  const Result custom =
+      run("simulate --scheme NC --duration 1 --preset lab-rig --set motion.setpoint_deg=30");
+  EXPECT_EQ(custom.code, 0) << custom.out;
+  EXPECT_NE(custom.out.find("Table 5 (experiment)"), std::string::npos) << custom.out;
+  EXPECT_NE(custom.out.find("note: custom configuration (1 setting differs from preset lab-rig: "
+                            "motion.setpoint_deg)"),
+            std::string::npos)
+      << custom.out;
+}
+
 // `simulate --out` writes the paper-style figures (Figs. 6-13) through tools/plot_simulation.py;
 // the CSVs carry '#' comment lines before the header, which the script must skip.
 TEST(SimulateCli, OutWritesTelemetryAndTheFigures) {
