@@ -296,6 +296,7 @@ LOWPASS_HZ = 5.0
 FLOOR_FACTOR = 2.0
 FLOOR_RELATIVE = 1e-4
 MIN_HALF_CYCLES = 6
+LARGEST_PEAK_TOLERANCE = 0.01
 
 
 def at_or_after(t, mark):
@@ -307,24 +308,35 @@ def damping_pct(t, tip, t_end):
     sos = scipy.signal.butter(LOWPASS_ORDER, LOWPASS_HZ, fs=fs, output="sos")
     y = scipy.signal.sosfiltfilt(sos, tip)
     inside = t <= t_end + 1e-9
-    y, tw = y[inside], t[inside]
+    y = y[inside]
     ext = [i for i in range(1, len(y) - 1)
            if (y[i] > y[i - 1] and y[i + 1] <= y[i]) or (y[i] < y[i - 1] and y[i + 1] >= y[i])]
     if len(ext) < 2:
         return None
-    e, te = y[ext], tw[ext]
+    e = y[ext]
     amp, half = np.abs(np.diff(e)), np.diff(ext)  # half cycles: amplitude, length [samples]
-    start = int(np.argmax(np.abs(e)))
-    tail = amp[at_or_after(te[1:], tw[-1] - 1.0)]
-    floor = max(FLOOR_FACTOR * float(np.median(tail)) if tail.size else 0.0,
-                FLOOR_RELATIVE * float(np.max(amp[start:])) if amp.size > start else 0.0)
+    start = int(np.argmax(np.abs(e) >= (1.0 - LARGEST_PEAK_TOLERANCE) * np.max(np.abs(e))))
+    largest = float(np.max(amp[start:])) if amp.size > start else 0.0
     kept = []
     for k in range(start, len(amp)):
-        if not (amp[k] > floor) or half[k] < fs / (2.0 * LOWPASS_HZ):
+        if not (amp[k] > FLOOR_RELATIVE * largest) or half[k] < fs / (2.0 * LOWPASS_HZ):
             break
         kept.append(amp[k])
     if len(kept) < MIN_HALF_CYCLES:
         return None
+    # A tail standing above the decay of the first three cycles is a noise floor.
+    ends = np.asarray(ext[1:])
+    tail = amp[ends >= (len(y) - 1) - fs]
+    if tail.size:
+        n = 0.5 * np.arange(MIN_HALF_CYCLES)
+        slope, intercept = np.polyfit(n, np.log(kept[:MIN_HALF_CYCLES]), 1)
+        predicted = math.exp(intercept + slope * 0.5 * (len(amp) - 1 - start))
+        median = float(np.median(tail))
+        if median > FLOOR_FACTOR * predicted:
+            cut = next((i for i, a in enumerate(kept) if not a > FLOOR_FACTOR * median), len(kept))
+            kept = kept[:cut]
+            if len(kept) < MIN_HALF_CYCLES:
+                return None
     slope = np.polyfit(0.5 * np.arange(len(kept)), np.log(kept), 1)[0]
     delta = -slope
     return 100.0 * delta / math.sqrt(4.0 * math.pi ** 2 + delta ** 2)

@@ -66,6 +66,24 @@ double max_abs(const std::vector<double>& v, std::size_t begin, std::size_t end)
 /// a grid time a rounding below the mark (14 s as 1.4e4 sub-steps of 1 ms) on the mark's side.
 bool at_or_after(double t_s, double mark) { return !(t_s < mark - 1e-9); }
 
+/// Least-squares line through (k / 2, y_k), k = 0..n-1: ln amplitude on the cycle count.
+struct Line {
+  double intercept, slope;
+};
+Line fit_line(const std::vector<double>& y, std::size_t n) {
+  const double m = static_cast<double>(n);
+  double sn = 0, sa = 0, snn = 0, sna = 0;
+  for (std::size_t k = 0; k < n; ++k) {
+    const double x = 0.5 * static_cast<double>(k);
+    sn += x;
+    sa += y[k];
+    snn += x * x;
+    sna += x * y[k];
+  }
+  const double slope = (m * sna - sn * sa) / (m * snn - sn * sn);
+  return {(sa - slope * sn) / m, slope};
+}
+
 constexpr int kSections = kDampingLowpassOrder / 2;
 static_assert(kDampingLowpassOrder % 2 == 0, "the low-pass is a cascade of biquads");
 
@@ -120,55 +138,55 @@ std::optional<double> log_decrement_damping_pct(const std::vector<double>& x, st
     }
   }
   if (extrema.size() < 2) return std::nullopt;
+  // From the largest extremum on; of extrema equal to within kLargestPeakTolerance (a steady
+  // oscillation, peaks sampled on the grid) the first.
+  double peak = 0.0;
+  for (const double e : extrema) peak = std::max(peak, std::abs(e));
   std::size_t start = 0;
-  for (std::size_t k = 1; k < extrema.size(); ++k) {
-    if (std::abs(extrema[k]) > std::abs(extrema[start])) start = k;
-  }
+  while (std::abs(extrema[start]) < (1.0 - kLargestPeakTolerance) * peak) ++start;
   // Half cycle k runs from extremum k to k + 1; its amplitude is peak to trough.
   const std::size_t halves = extrema.size() - 1;
   std::vector<double> amplitude(halves);
   for (std::size_t k = 0; k < halves; ++k) amplitude[k] = std::abs(extrema[k + 1] - extrema[k]);
-  // Noise floor: what is left in the last second of the window, and a floor relative to the
-  // largest amplitude from the start on.
-  const double last_second = static_cast<double>(end - 1) - fs_hz;
+  // The candidate half cycles of the first mode: successive from the largest extremum on, slower
+  // than the cutoff (so not a leak of a higher mode) and above the relative floor.
+  const double largest =
+      start < halves ? *std::max_element(amplitude.begin() + static_cast<std::ptrdiff_t>(start),
+                                         amplitude.end())
+                     : 0.0;
+  const double min_half_samples = fs_hz / (2.0 * kDampingLowpassHz);
+  std::vector<double> lnA;
+  for (std::size_t k = start; k < halves; ++k) {
+    const auto length = static_cast<double>(where[k + 1] - where[k]);
+    if (!(amplitude[k] > kNoiseFloorRelative * largest) || length < min_half_samples) break;
+    lnA.push_back(std::log(amplitude[k]));
+  }
+  if (lnA.size() < static_cast<std::size_t>(kMinHalfCycles)) return std::nullopt;
+  // A noise floor shows as a tail that stands above the decay of the first three cycles: then
+  // only the half cycles above kNoiseFloorFactor times the tail's median amplitude count. (A
+  // mode still ringing at the end, or not decaying at all, is the signal there, not a floor.)
   std::vector<double> tail;
+  const double last_second = static_cast<double>(end - 1) - fs_hz;
   for (std::size_t k = 0; k < halves; ++k) {
     if (!(static_cast<double>(where[k + 1]) < last_second)) tail.push_back(amplitude[k]);
   }
-  double floor = 0.0;
   if (!tail.empty()) {
     const auto mid = tail.begin() + static_cast<std::ptrdiff_t>(tail.size() / 2);
     std::nth_element(tail.begin(), mid, tail.end());
     double median = *mid;
     if (tail.size() % 2 == 0) median = 0.5 * (median + *std::max_element(tail.begin(), mid));
-    floor = kNoiseFloorFactor * median;
+    const Line first = fit_line(lnA, static_cast<std::size_t>(kMinHalfCycles));
+    const double n_end = 0.5 * static_cast<double>(halves - 1 - start);
+    const double predicted = std::exp(first.intercept + first.slope * n_end);
+    if (median > kNoiseFloorFactor * predicted) {
+      const double floor = std::log(kNoiseFloorFactor * median);
+      const auto above =
+          std::find_if(lnA.begin(), lnA.end(), [&](double v) { return !(v > floor); });
+      lnA.erase(above, lnA.end());
+      if (lnA.size() < static_cast<std::size_t>(kMinHalfCycles)) return std::nullopt;
+    }
   }
-  if (start < halves) {
-    const double largest =
-        *std::max_element(amplitude.begin() + static_cast<std::ptrdiff_t>(start), amplitude.end());
-    floor = std::max(floor, kNoiseFloorRelative * largest);
-  }
-  // Successive half cycles of the first mode: above the floor and slower than the cutoff.
-  const double min_half_samples = fs_hz / (2.0 * kDampingLowpassHz);
-  std::vector<double> lnA;
-  for (std::size_t k = start; k < halves; ++k) {
-    const auto length = static_cast<double>(where[k + 1] - where[k]);
-    if (!(amplitude[k] > floor) || length < min_half_samples) break;
-    lnA.push_back(std::log(amplitude[k]));
-  }
-  if (lnA.size() < static_cast<std::size_t>(kMinHalfCycles)) return std::nullopt;
-  // Least squares of ln A on the cycle count n_k = k / 2.
-  const double m = static_cast<double>(lnA.size());
-  double sn = 0, sa = 0, snn = 0, sna = 0;
-  for (std::size_t k = 0; k < lnA.size(); ++k) {
-    const double n = 0.5 * static_cast<double>(k);
-    sn += n;
-    sa += lnA[k];
-    snn += n * n;
-    sna += n * lnA[k];
-  }
-  const double slope = (m * sna - sn * sa) / (m * snn - sn * sn);
-  const double delta = -slope;  // logarithmic decrement per cycle
+  const double delta = -fit_line(lnA, lnA.size()).slope;  // logarithmic decrement per cycle
   return 100.0 * delta / std::sqrt(4.0 * std::numbers::pi * std::numbers::pi + delta * delta);
 }
 

@@ -273,6 +273,22 @@ TEST(MetricsTest, DampingIsTheFirstModesWithASecondModePresent) {
   std::printf("worst |damping - 100 zeta1| = %.3f points\n", worst);
 }
 
+// A mode that is still ringing at the end of the window, or does not decay at all, is the
+// signal there, not a noise floor: its damping is measured (0 % for a steady oscillation), with
+// the 10 Hz mode beside it.
+TEST(MetricsTest, LightlyDampedAndSteadyOscillationsAreMeasured) {
+  // Measured within 4e-4 points: all cycles of a clean decay count, the 10 Hz mode is filtered
+  // out; 0.01 points still tells 0 from 0.2 %.
+  constexpr double kDampingPointsTol = 0.01;
+  for (const double zeta1 : {0.0, 0.002, 0.005}) {
+    for (const double ratio : {0.0, 0.3}) {
+      const RunMetrics m = compute_metrics(two_mode_trace(1.67, zeta1, ratio, 0.01, 0.7), 45.0);
+      ASSERT_TRUE(m.damping_ratio_pct.has_value()) << zeta1 << ", ratio " << ratio;
+      EXPECT_NEAR(*m.damping_ratio_pct, 100.0 * zeta1, kDampingPointsTol) << zeta1;
+    }
+  }
+}
+
 // An overdamped first mode has no cycles to measure: null, also when a lightly damped 10 Hz
 // mode rings on top of it (which the filter leaves at 1.5e-5 and the half-cycle length rule
 // refuses).

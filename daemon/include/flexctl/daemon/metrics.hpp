@@ -52,12 +52,18 @@ inline constexpr int kDampingLowpassOrder = 8;
 /// Odd-reflection padding at each end of the zero-phase filter [samples] (scipy's sosfiltfilt:
 /// 3 (2 sections + 1)); the in-place filter needs twice this in spare capacity.
 inline constexpr std::size_t kLowpassPadding = 3 * (kDampingLowpassOrder + 1);
-/// A half cycle stands above the noise floor when its peak-to-trough amplitude exceeds this many
-/// times the median amplitude of the half cycles that end in the last second of the window...
+/// A tail that stands above the first three cycles' decay is a noise floor: the median amplitude
+/// of the half cycles ending in the window's last second, when it exceeds this many times the
+/// amplitude that decay predicts there; the half cycles then count only above this many times
+/// that median.
 inline constexpr double kNoiseFloorFactor = 2.0;
-/// ... and this fraction of the largest amplitude (the filter's leak of a second mode up to 6x
-/// the first stays below it; round-off far below).
+/// Half cycles below this fraction of the largest amplitude do not count (the filter's leak of a
+/// second mode up to 6x the first stays below it; round-off far below).
 inline constexpr double kNoiseFloorRelative = 1e-4;
+/// The damping metric starts at the first extremum within this fraction of the largest |one|:
+/// the largest itself unless the oscillation is steady (then its peaks differ only by where the
+/// grid samples them).
+inline constexpr double kLargestPeakTolerance = 0.01;
 /// Fewest half cycles (three full cycles) from which a damping ratio is reported.
 inline constexpr int kMinHalfCycles = 6;
 
@@ -117,13 +123,14 @@ class MetricsAccumulator {
 void lowpass_zero_phase_in_place(std::vector<double>& x, double fs_hz, double fc_hz);
 
 /// Damping ratio [%] from the log decrement of an already low-passed x sampled at fs_hz over the
-/// window [begin, end): from the largest |extremum| on, the peak-to-trough amplitudes of
-/// successive half cycles while each stands above the noise floor (kNoiseFloorFactor times the
-/// median amplitude of the half cycles ending in the window's last second, and at least
-/// kNoiseFloorRelative of the largest) and lasts at least 1 / (2 kDampingLowpassHz) (slower
-/// than the cutoff, so not a leak of a higher mode); ln amplitude regressed on the cycle count
-/// (half a cycle each), delta = -slope, zeta = delta / sqrt(4 pi^2 + delta^2). Empty when fewer
-/// than kMinHalfCycles half cycles qualify (an overdamped mode, a mode below the noise).
+/// window [begin, end): from the largest |extremum| on (kLargestPeakTolerance), the
+/// peak-to-trough amplitudes of
+/// successive half cycles while each lasts at least 1 / (2 kDampingLowpassHz) (slower than the
+/// cutoff, so not a leak of a higher mode) and exceeds kNoiseFloorRelative of the largest, and,
+/// where the window ends in a noise floor (see kNoiseFloorFactor), while each stands above it;
+/// ln amplitude regressed on the cycle count (half a cycle each), delta = -slope,
+/// zeta = delta / sqrt(4 pi^2 + delta^2). Empty when fewer than kMinHalfCycles half cycles
+/// qualify (an overdamped mode, a mode below the noise).
 [[nodiscard]] std::optional<double> log_decrement_damping_pct(const std::vector<double>& x,
                                                               std::size_t begin, std::size_t end,
                                                               double fs_hz);
