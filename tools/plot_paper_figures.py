@@ -1,0 +1,191 @@
+#!/usr/bin/env python3
+"""Figures of the README's "How close to the paper" from flexctl's own runs (tools/paper_figures).
+
+usage: plot_paper_figures.py WORK OUT
+
+WORK holds what tools/paper_figures ran: ts<Ts>/ (simulate --out of paper-simulation at Ts ms,
+all schemes) with ts<Ts>.json, rho<rho>/ (MP with both move suppressions at rho) with
+rho<rho>.json, and analyze_NC.json, analyze_PC.json. OUT gets sample_time.png,
+move_suppression.png, decentralised_pzt.png, pzt_voltage.png and summary.md (the numbers the
+README quotes).
+"""
+import json
+import os
+import sys
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from plot_simulation import load  # noqa: E402
+
+SAMPLE_TIMES_MS = [5, 10, 20, 50]
+RHOS = ["0.03", "0.1", "0.3"]  # 0.1 is the preset's (the ts10 run)
+PAPER_TABLE4 = {"NC": (7.85, 1.48), "MC": (2.04, 2.59), "PC": (1.71, 2.58), "MP": (0.46, 3.66)}
+SCHEMES = ["NC", "MC", "PC", "MP"]
+PZT_LIMIT_V = 200.0  # the lab-rig preset's PZT amplifier limit
+DPI = 100
+
+
+def runs(path):
+    with open(path) as f:
+        return {r["scheme"]: r for r in json.load(f)["runs"]}
+
+
+def fmt(v, spec):
+    return "null" if v is None else format(v, spec)
+
+
+def sample_time(work, out, lines):
+    metrics = {ts: runs(os.path.join(work, f"ts{ts}.json")) for ts in SAMPLE_TIMES_MS}
+    fig = plt.figure(figsize=(11, 6.5))
+    grid = fig.add_gridspec(len(SAMPLE_TIMES_MS), 2, width_ratios=[1.6, 1])
+    for row, ts in enumerate(SAMPLE_TIMES_MS):
+        ax = fig.add_subplot(grid[row, 0])
+        tr = load(os.path.join(work, f"ts{ts}"), "NC")
+        m = metrics[ts]["NC"]
+        ax.plot(tr["t_s"], tr["tip_mm"], lw=0.6, color="C0")
+        ax.axvspan(14, 15, color="0.85", lw=0)
+        ax.set_ylabel("tip [mm]")
+        ax.set_title(f"NC at Ts = {ts} ms: max tip in [14, 15] s "
+                     f"{fmt(m['tip_max_14_15_mm'], '.3g')} mm, damping "
+                     f"{fmt(m['damping_ratio_pct'], '.2f')} %", fontsize=9, loc="left")
+        ax.grid(True, lw=0.3)
+        if row == len(SAMPLE_TIMES_MS) - 1:
+            ax.set_xlabel("time [s]")
+    ax = fig.add_subplot(grid[:, 1])
+    for i, s in enumerate(SCHEMES):
+        tips = [metrics[ts][s]["tip_max_14_15_mm"] for ts in SAMPLE_TIMES_MS]
+        ax.plot(SAMPLE_TIMES_MS, tips, "o-", color=f"C{i}", label=f"{s} (flexctl)")
+        ax.axhline(PAPER_TABLE4[s][0], color=f"C{i}", ls=":", lw=1)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xticks(SAMPLE_TIMES_MS)
+    ax.set_xticklabels([str(t) for t in SAMPLE_TIMES_MS])
+    ax.set_xlabel("sample time Ts [ms]")
+    ax.set_ylabel("max |tip| in [14, 15] s [mm]")
+    ax.set_title("every scheme; dotted: the paper's Table 4", fontsize=9)
+    ax.grid(True, which="both", lw=0.3)
+    ax.legend(fontsize=8)
+    fig.suptitle("paper-simulation with only the sample time changed (the paper does not print "
+                 "it)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(os.path.join(out, "sample_time.png"), dpi=DPI)
+    plt.close(fig)
+    lines += ["## Sample time (paper-simulation, `--set loop.period_ms=Ts`)", "",
+              "| Ts [ms] | " + " | ".join(f"{s} tip [mm] / damping [%]" for s in SCHEMES) + " |",
+              "|---" * (len(SCHEMES) + 1) + "|"]
+    for ts in SAMPLE_TIMES_MS:
+        cells = [f"{fmt(metrics[ts][s]['tip_max_14_15_mm'], '.3g')} / "
+                 f"{fmt(metrics[ts][s]['damping_ratio_pct'], '.2f')}" for s in SCHEMES]
+        lines.append(f"| {ts} | " + " | ".join(cells) + " |")
+    lines.append("")
+
+
+def move_suppression(work, out, lines):
+    dirs = {"0.03": "rho0.03", "0.1": "ts10", "0.3": "rho0.3"}
+    fig, axes = plt.subplots(len(RHOS), 1, figsize=(9, 6.5), sharex=True)
+    lines += ["## Move suppression (MP, both rho)", "",
+              "| rho | tip [mm] | damping [%] | max v_m [V] | max v_p [V] |", "|---|---|---|---|---|"]
+    for ax, rho in zip(axes, RHOS):
+        tr = load(os.path.join(work, dirs[rho]), "MP")
+        m = runs(os.path.join(work, dirs[rho] + ".json"))["MP"]
+        ax.plot(tr["t_s"], tr["tip_mm"], lw=0.6, color="C3")
+        ax.axvspan(14, 15, color="0.85", lw=0)
+        ax.set_ylabel("tip [mm]")
+        ax.set_title(f"MP, rho = {rho}{' (preset)' if rho == '0.1' else ''}: max tip in "
+                     f"[14, 15] s {fmt(m['tip_max_14_15_mm'], '.3g')} mm, damping "
+                     f"{fmt(m['damping_ratio_pct'], '.2f')} %", fontsize=9, loc="left")
+        ax.grid(True, lw=0.3)
+        lines.append(f"| {rho} | {fmt(m['tip_max_14_15_mm'], '.3g')} | "
+                     f"{fmt(m['damping_ratio_pct'], '.2f')} | {m['motor_v_peak']:.3g} | "
+                     f"{m['pzt_v_peak']:.3g} |")
+    axes[-1].set_xlabel("time [s]")
+    fig.suptitle("lambda = rho sum a_k^2 on both MVs: the paper names lambda but prints no value",
+                 fontsize=10)
+    fig.tight_layout()
+    fig.savefig(os.path.join(out, "move_suppression.png"), dpi=DPI)
+    plt.close(fig)
+    lines.append("")
+
+
+def decentralised_pzt(work, out, lines):
+    nc, pc = load(os.path.join(work, "ts10"), "NC"), load(os.path.join(work, "ts10"), "PC")
+    m = runs(os.path.join(work, "ts10.json"))
+    poles = {}
+    for s in ("NC", "PC"):
+        with open(os.path.join(work, f"analyze_{s}.json")) as f:
+            poles[s] = json.load(f)["vibration"]
+    fig, ax = plt.subplots(figsize=(9, 3.8))
+    for tr, s, c in ((nc, "NC", "C0"), (pc, "PC", "C2")):
+        v = poles[s]
+        ax.plot(tr["t_s"], tr["tip_mm"], lw=0.6, color=c,
+                label=f"{s}: tip {m[s]['tip_max_14_15_mm']:.3g} mm in [14, 15] s; dominant pole "
+                      f"{v['damped_freq_hz']:.3f} Hz at {v['damping_pct']:.2f} %")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("tip [mm]")
+    ax.grid(True, lw=0.3)
+    ax.legend(fontsize=8, loc="upper right")
+    ax.set_title("paper-simulation: the decentralised PZT loop (PC) adds no damping to mode 1",
+                 fontsize=10)
+    fig.tight_layout()
+    fig.savefig(os.path.join(out, "decentralised_pzt.png"), dpi=DPI)
+    plt.close(fig)
+    lines += ["## Decentralised PZT loop (Ts 10 ms)", "",
+              "| scheme | tip [mm] | damping [%] | dominant pole (flexctl analyze) |",
+              "|---|---|---|---|"]
+    for s in ("NC", "PC"):
+        v = poles[s]
+        lines.append(f"| {s} | {m[s]['tip_max_14_15_mm']:.3g} | "
+                     f"{fmt(m[s]['damping_ratio_pct'], '.2f')} | {v['damped_freq_hz']:.3f} Hz, "
+                     f"{v['damping_pct']:.2f} % |")
+    lines.append("")
+
+
+def pzt_voltage(work, out, lines):
+    m = runs(os.path.join(work, "ts10.json"))
+    fig, ax = plt.subplots(figsize=(9, 3.8))
+    for s, c in (("PC", "C2"), ("MP", "C3"), ("MIMO", "C4")):
+        tr = load(os.path.join(work, "ts10"), s)
+        ax.plot(tr["t_s"], tr["v_p_v"], lw=0.6, color=c,
+                label=f"{s}: max |v_p| {m[s]['pzt_v_peak']:.0f} V")
+    ax.axhline(PZT_LIMIT_V, color="k", ls="--", lw=0.8, label="+-200 V: lab-rig PZT amplifier")
+    ax.axhline(-PZT_LIMIT_V, color="k", ls="--", lw=0.8)
+    ax.set_xlim(0, 5)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("PZT voltage [V]")
+    ax.grid(True, lw=0.3)
+    ax.legend(fontsize=8, loc="upper right")
+    ax.set_title("paper-simulation: the unconstrained law asks the 0.5 mm PZT films for kV",
+                 fontsize=10)
+    fig.tight_layout()
+    fig.savefig(os.path.join(out, "pzt_voltage.png"), dpi=DPI)
+    plt.close(fig)
+    lines += ["## PZT voltage of the unconstrained law (Ts 10 ms)", "",
+              "| scheme | max v_p [V] |", "|---|---|"]
+    for s in ("PC", "MP", "MIMO"):
+        lines.append(f"| {s} | {m[s]['pzt_v_peak']:.0f} |")
+    lines.append("")
+
+
+def main(argv):
+    if len(argv) != 3:
+        print(__doc__, file=sys.stderr)
+        return 2
+    work, out = argv[1], argv[2]
+    os.makedirs(out, exist_ok=True)
+    lines = ["# Numbers behind docs/figures (written by tools/paper_figures)", ""]
+    sample_time(work, out, lines)
+    move_suppression(work, out, lines)
+    decentralised_pzt(work, out, lines)
+    pzt_voltage(work, out, lines)
+    with open(os.path.join(out, "summary.md"), "w") as f:
+        f.write("\n".join(lines))
+    print(f"figures and summary.md written to {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv))
