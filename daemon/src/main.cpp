@@ -99,6 +99,25 @@ int main(int argc, char** argv) {
   simulate->add_flag("!--no-plots", sim.plots, "With --out, skip the figures");
   simulate->add_option("--model", sim.model_path,
                        "Control with the step models of this file (flexctl identify)");
+  simulate->footer(
+      "Metrics, from the plant's true tip deflection w(L) and joint angle on the sub-step grid;\n"
+      "null ('-') where the run does not define them. Beside them the paper's table of the\n"
+      "preset's setting: Table 4 (simulation) for paper-simulation, Table 5 (experiment) for\n"
+      "lab-rig.\n"
+      "  tip_max_14_15_mm           max |w(L)| over [14 s, 15 s]; null for a run under 15 s\n"
+      "  tip_max_after_rotation_mm  max |w(L)| over [t98, 15 s]; null without t98 or under 15 s\n"
+      "  damping_ratio_pct          damping of the first vibration mode within 15 s: log\n"
+      "                             decrement of the tip low-passed by a zero-phase 8th-order\n"
+      "                             Butterworth at 5 Hz (10 Hz mode left at 1.5e-5), from the\n"
+      "                             largest extremum on, over successive half cycles slower than\n"
+      "                             0.1 s, above 1e-4 of the largest and above a noise floor\n"
+      "                             where the window ends in one; null under three full cycles\n"
+      "                             (e.g. an overdamped first mode)\n"
+      "  theta_final_deg            mean joint angle over the last second of the run\n"
+      "  rotation_time_s            t98: the first instant from which theta stays at or beyond\n"
+      "                             98 % of the setpoint to the end of the run; else null\n"
+      "  motor_v_peak, pzt_v_peak   max |v_m|, |v_p| at the actuators over the run\n"
+      "README, \"How close to the paper\", has the details and why the tables differ.");
 
   flexctl::daemon::AnalyzeOptions analyze_opt;
   CLI::App* analyze = app.add_subcommand(

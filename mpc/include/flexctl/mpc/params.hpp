@@ -66,7 +66,7 @@ enum class Correction : std::uint8_t {
 /// (`controller.observer.*`); only the ratios set the gain. The disturbance step trades how fast
 /// a v_m disturbance is taken out against how much sensor noise and ADC steps it turns into motor
 /// jitter: on lab-rig (0.5 mV rms, 16 bits) 2e-3 V per sample takes a 0.5 V step out within a
-/// second but leaves MP 0.10 mm of tip vibration at 14-15 s, 1e-4 leaves 0.023 mm (bias: 0.021)
+/// second but leaves MP 0.10 mm of tip vibration at 14-15 s, 1e-4 leaves 0.025 mm (bias: 0.021)
 /// and still holds the angle within 0.01 deg 20 s after the step.
 struct ObserverTuning {
   double disturbance_noise_v = 1e-4;  ///< random-walk step of the v_m disturbance [V / sample]
