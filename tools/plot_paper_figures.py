@@ -38,6 +38,22 @@ def fmt(v, spec):
     return "null" if v is None else format(v, spec)
 
 
+def save(fig, out, name):
+    fig.tight_layout()
+    fig.savefig(os.path.join(out, name), dpi=DPI)
+    plt.close(fig)
+
+
+def finish_time_plot(fig, ax, ylabel, title, out, name):
+    """Labels a one-axes time plot and writes it."""
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel(ylabel)
+    ax.grid(True, lw=0.3)
+    ax.legend(fontsize=8, loc="upper right")
+    ax.set_title(title, fontsize=10)
+    save(fig, out, name)
+
+
 def sample_time(work, out, lines):
     metrics = {ts: runs(os.path.join(work, f"ts{ts}.json")) for ts in SAMPLE_TIMES_MS}
     fig = plt.figure(figsize=(11, 6.5))
@@ -71,9 +87,7 @@ def sample_time(work, out, lines):
     ax.legend(fontsize=8)
     fig.suptitle("paper-simulation with only the sample time changed (the paper does not print "
                  "it)", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(os.path.join(out, "sample_time.png"), dpi=DPI)
-    plt.close(fig)
+    save(fig, out, "sample_time.png")
     lines += ["## Sample time (paper-simulation, `--set loop.period_ms=Ts`)", "",
               "| Ts [ms] | " + " | ".join(f"{s} tip [mm] / damping [%]" for s in SCHEMES) + " |",
               "|---" * (len(SCHEMES) + 1) + "|"]
@@ -105,9 +119,7 @@ def move_suppression(work, out, lines):
     axes[-1].set_xlabel("time [s]")
     fig.suptitle("lambda = rho sum a_k^2 on both MVs: the paper names lambda but prints no value",
                  fontsize=10)
-    fig.tight_layout()
-    fig.savefig(os.path.join(out, "move_suppression.png"), dpi=DPI)
-    plt.close(fig)
+    save(fig, out, "move_suppression.png")
     lines.append("")
 
 
@@ -124,15 +136,9 @@ def decentralised_pzt(work, out, lines):
         ax.plot(tr["t_s"], tr["tip_mm"], lw=0.6, color=c,
                 label=f"{s}: tip {m[s]['tip_max_14_15_mm']:.3g} mm in [14, 15] s; dominant pole "
                       f"{v['damped_freq_hz']:.3f} Hz at {v['damping_pct']:.2f} %")
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("tip [mm]")
-    ax.grid(True, lw=0.3)
-    ax.legend(fontsize=8, loc="upper right")
-    ax.set_title("paper-simulation: the decentralised PZT loop (PC) adds no damping to mode 1",
-                 fontsize=10)
-    fig.tight_layout()
-    fig.savefig(os.path.join(out, "decentralised_pzt.png"), dpi=DPI)
-    plt.close(fig)
+    finish_time_plot(fig, ax, "tip [mm]",
+                     "paper-simulation: the decentralised PZT loop (PC) adds no damping to mode 1",
+                     out, "decentralised_pzt.png")
     lines += ["## Decentralised PZT loop (Ts 10 ms)", "",
               "| scheme | tip [mm] | damping [%] | dominant pole (flexctl analyze) |",
               "|---|---|---|---|"]
@@ -154,15 +160,9 @@ def pzt_voltage(work, out, lines):
     ax.axhline(PZT_LIMIT_V, color="k", ls="--", lw=0.8, label="+-200 V: lab-rig PZT amplifier")
     ax.axhline(-PZT_LIMIT_V, color="k", ls="--", lw=0.8)
     ax.set_xlim(0, 5)
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("PZT voltage [V]")
-    ax.grid(True, lw=0.3)
-    ax.legend(fontsize=8, loc="upper right")
-    ax.set_title("paper-simulation: the unconstrained law asks the 0.5 mm PZT films for kV",
-                 fontsize=10)
-    fig.tight_layout()
-    fig.savefig(os.path.join(out, "pzt_voltage.png"), dpi=DPI)
-    plt.close(fig)
+    finish_time_plot(fig, ax, "PZT voltage [V]",
+                     "paper-simulation: the unconstrained law asks the 0.5 mm PZT films for kV",
+                     out, "pzt_voltage.png")
     lines += ["## PZT voltage of the unconstrained law (Ts 10 ms)", "",
               "| scheme | max v_p [V] |", "|---|---|"]
     for s in ("PC", "MP", "MIMO"):
