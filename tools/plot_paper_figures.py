@@ -38,6 +38,16 @@ def fmt(v, spec):
     return "null" if v is None else format(v, spec)
 
 
+def tip_panel(ax, trace, m, label, color):
+    """One run's tip against time, the [14, 15] s window shaded, its metrics in the title."""
+    ax.plot(trace["t_s"], trace["tip_mm"], lw=0.6, color=color)
+    ax.axvspan(14, 15, color="0.85", lw=0)
+    ax.set_ylabel("tip [mm]")
+    ax.set_title(f"{label}: max tip in [14, 15] s {fmt(m['tip_max_14_15_mm'], '.3g')} mm, "
+                 f"damping {fmt(m['damping_ratio_pct'], '.2f')} %", fontsize=9, loc="left")
+    ax.grid(True, lw=0.3)
+
+
 def save(fig, out, name):
     fig.tight_layout()
     fig.savefig(os.path.join(out, name), dpi=DPI)
@@ -60,15 +70,8 @@ def sample_time(work, out, lines):
     grid = fig.add_gridspec(len(SAMPLE_TIMES_MS), 2, width_ratios=[1.6, 1])
     for row, ts in enumerate(SAMPLE_TIMES_MS):
         ax = fig.add_subplot(grid[row, 0])
-        tr = load(os.path.join(work, f"ts{ts}"), "NC")
-        m = metrics[ts]["NC"]
-        ax.plot(tr["t_s"], tr["tip_mm"], lw=0.6, color="C0")
-        ax.axvspan(14, 15, color="0.85", lw=0)
-        ax.set_ylabel("tip [mm]")
-        ax.set_title(f"NC at Ts = {ts} ms: max tip in [14, 15] s "
-                     f"{fmt(m['tip_max_14_15_mm'], '.3g')} mm, damping "
-                     f"{fmt(m['damping_ratio_pct'], '.2f')} %", fontsize=9, loc="left")
-        ax.grid(True, lw=0.3)
+        tip_panel(ax, load(os.path.join(work, f"ts{ts}"), "NC"), metrics[ts]["NC"],
+                  f"NC at Ts = {ts} ms", "C0")
         if row == len(SAMPLE_TIMES_MS) - 1:
             ax.set_xlabel("time [s]")
     ax = fig.add_subplot(grid[:, 1])
@@ -104,15 +107,9 @@ def move_suppression(work, out, lines):
     lines += ["## Move suppression (MP, both rho)", "",
               "| rho | tip [mm] | damping [%] | max v_m [V] | max v_p [V] |", "|---|---|---|---|---|"]
     for ax, rho in zip(axes, RHOS):
-        tr = load(os.path.join(work, dirs[rho]), "MP")
         m = runs(os.path.join(work, dirs[rho] + ".json"))["MP"]
-        ax.plot(tr["t_s"], tr["tip_mm"], lw=0.6, color="C3")
-        ax.axvspan(14, 15, color="0.85", lw=0)
-        ax.set_ylabel("tip [mm]")
-        ax.set_title(f"MP, rho = {rho}{' (preset)' if rho == '0.1' else ''}: max tip in "
-                     f"[14, 15] s {fmt(m['tip_max_14_15_mm'], '.3g')} mm, damping "
-                     f"{fmt(m['damping_ratio_pct'], '.2f')} %", fontsize=9, loc="left")
-        ax.grid(True, lw=0.3)
+        tip_panel(ax, load(os.path.join(work, dirs[rho]), "MP"), m,
+                  f"MP, rho = {rho}{' (preset)' if rho == '0.1' else ''}", "C3")
         lines.append(f"| {rho} | {fmt(m['tip_max_14_15_mm'], '.3g')} | "
                      f"{fmt(m['damping_ratio_pct'], '.2f')} | {m['motor_v_peak']:.3g} | "
                      f"{m['pzt_v_peak']:.3g} |")
