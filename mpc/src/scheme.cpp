@@ -253,7 +253,7 @@ std::vector<DmcModel> build_scheme_models(const ControllerParams& params,
   const int p_theta = params.prediction_horizon.theta;
   const int p_vib = params.prediction_horizon.vibration;
   const auto& pair = models.pair;
-  // The same construction as make_scheme (DESIGN.md section 3): lambda from each CV's own horizon.
+  // The same construction as make_scheme (MoveSuppression): lambda from each CV's own horizon.
   const double lambda_m =
       params.move_suppression.motor * sum_squares(pair[kTheta][kMotor], p_theta);
   const double lambda_p = params.move_suppression.pzt * sum_squares(pair[1][kPzt], p_vib);

@@ -388,7 +388,7 @@ TEST_F(ComediDaqTest, TheBoardDrivesTheBeamPlant) {
   ASSERT_EQ(fakecomedi_set_step_ms(kTsMs), 0);
   ComediDaq daq(ni6221_params(), AmplifiersParams{});
   // A constant 6 V at the motor: after the lag M00 / Bm (0.2 s) the hub turns at
-  // k_u v / Bm, so V_theta rises at k_theta k_u v / Bm (DESIGN.md section 2).
+  // k_u v / Bm, so V_theta rises at k_theta k_u v / Bm (the plant's motor-angle slope).
   constexpr double kMotorV = 6.0;
   const double slope_v_per_s = 0.3979 * 0.06 * kMotorV / 0.95;
   DaqInputs in;

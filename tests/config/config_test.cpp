@@ -573,7 +573,7 @@ TEST(ConfigToYaml, PrintsShortestExactNumbers) {
 // ---- the key table -----------------------------------------------------------------------
 
 TEST(ConfigKeys, TheKeyListIsTheDocumentedOne) {
-  // Scripts rely on these names (DESIGN.md section 7); a rename must be deliberate.
+  // Scripts rely on these names (the README and the JSON outputs); a rename must be deliberate.
   const std::vector<std::string> expected = {
       "preset",
       "rig_name",

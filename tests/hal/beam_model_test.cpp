@@ -1,4 +1,4 @@
-// Independent checks of the assumed-modes plant (DESIGN.md section 2).
+// Independent checks of the assumed-modes plant (Hassan et al. 2007, Eqs. 1-24).
 
 #include "flexctl/hal/beam_model.hpp"
 

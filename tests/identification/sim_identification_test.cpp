@@ -27,7 +27,7 @@ constexpr double kNoiseV = 0.5e-3;  // lab rig: 0.5 mV rms on both inputs
 constexpr double kCoefficientTolerance = 0.03;
 constexpr double kSlopeTolerance = 0.02;
 
-/// The lab rig (DESIGN.md section 7): strain gauge at 0.05 m (GF 2.1, 5 V, quarter bridge,
+/// The lab rig (the lab-rig preset): strain gauge at 0.05 m (GF 2.1, 5 V, quarter bridge,
 /// x2000), 16-bit DAQ on +-10 V, motor amplifier 2.4 V/V to +-24 V, PZT 20 V/V to +-200 V.
 struct LabRig {
   hal::PlantParams plant;

@@ -1,7 +1,7 @@
 #pragma once
 
 /// @file
-/// The constrained move problem of one DMC controller (DESIGN.md section 3, issue 5): hard
+/// The constrained move problem of one DMC controller (README, "Constraints"; issue 5): hard
 /// amplitude and rate limits on its MVs, soft limits on its CVs with an exact L1 penalty, solved
 /// two-tier: the unconstrained move when the whole planned sequence meets every limit, else a
 /// warm-started dual active-set QP (qp.hpp) on the Hessian factored once at setup.

@@ -2,7 +2,7 @@
 
 /// @file
 /// Tuning of the predictive controllers (`controller.*` in the configuration). Plain structs with
-/// the paper-simulation defaults of DESIGN.md section 3; presets override what differs.
+/// the paper-simulation defaults (README, "How close to the paper"); presets override what differs.
 
 #include <cstdint>
 

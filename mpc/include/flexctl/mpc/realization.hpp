@@ -51,7 +51,7 @@ inline constexpr int kDefaultHankelBlocks = 150;
 inline constexpr int kDefaultHankelBlockRows = 50;
 
 /// `RealizationOptions::relative_threshold` for identified models: their pulse responses carry
-/// noise of about 1e-3 of their peak (DESIGN.md section 4), which ERA must not realise.
+/// noise of about 1e-3 of their peak (averaged step tests), which ERA must not realise.
 inline constexpr double kIdentifiedRelativeThreshold = 1e-3;
 
 /// Fit of a realisation against the step coefficients it was built from, k = 1..Nm.
