@@ -1,4 +1,4 @@
-// Independent checks of the assumed-modes plant (DESIGN.md section 2).
+// Independent checks of the assumed-modes plant (Hassan et al. 2007, Eqs. 1-24).
 
 #include "flexctl/hal/beam_model.hpp"
 
@@ -198,11 +198,16 @@ TEST(GaussLegendre, IsExactToDegreeTwoNMinusOne) {
   EXPECT_THROW((void)gauss_legendre(0), std::invalid_argument);
 }
 
-// Quadrature converged: the model's integrals over [0, L] against the closed forms
-// int phi_i phi_j = L d_ij, int phi_i'' phi_j'' = beta^4 L d_ij, int r phi_i = 2 (-1)^(i+1)/beta^2.
+// Unit tip: phi_i = c x (the classical form), c = 1/2, so that phi_i(L) = 1.
+constexpr double kUnitTipScale = 0.5;
+
+// Quadrature converged: the model's integrals over [0, L] against the closed forms of the
+// classical shapes scaled by c: int phi_i phi_j = c^2 L d_ij, int phi_i'' phi_j'' = c^2 beta^4 L
+// d_ij, int r phi_i = c 2 (-1)^(i+1) / beta^2.
 TEST(BeamModel, BeamIntegralsMatchClosedFormsForTenModes) {
   const PlantParams p = bare_beam(10);
   const BeamModel model(p);
+  const double c = kUnitTipScale;
   const double L = p.beam.length_m;
   const double rho_a = p.beam.density_kg_m3 * p.beam.width_m * p.beam.thickness_m;
   const double ei =
@@ -213,9 +218,9 @@ TEST(BeamModel, BeamIntegralsMatchClosedFormsForTenModes) {
   for (int i = 1; i <= 10; ++i) {
     const double beta = clamped_free_root(i) / L;
     const double sign = (i % 2 == 1) ? 1.0 : -1.0;
-    m_ref(i, i) = rho_a * L;
-    m_ref(0, i) = m_ref(i, 0) = rho_a * sign * 2.0 / (beta * beta);
-    k_ref(i, i) = ei * std::pow(beta, 4) * L;
+    m_ref(i, i) = c * c * rho_a * L;
+    m_ref(0, i) = m_ref(i, 0) = c * rho_a * sign * 2.0 / (beta * beta);
+    k_ref(i, i) = c * c * ei * std::pow(beta, 4) * L;
   }
   EXPECT_TRUE(near_relative(model.mass(), m_ref, kQuadratureTol));
   // Relative to each diagonal: the stiffness diagonal spans five decades.
@@ -236,7 +241,7 @@ TEST(BeamModel, PztPatchIntegralsAreConverged) {
   const double c = p.pzt.youngs_modulus_pa * p.pzt.width_m * p.pzt.thickness_m * tb * tb / 4.0;
   const GaussLegendreRule rule = gauss_legendre(60);
   std::vector<ClampedFreeMode> modes;
-  for (int i = 1; i <= 10; ++i) modes.emplace_back(i, p.beam.length_m);
+  for (int i = 1; i <= 10; ++i) modes.emplace_back(i, p.beam.length_m, kUnitTipScale);
   Eigen::MatrixXd kp = Eigen::MatrixXd::Zero(10, 10);
   for (const PztSite& s : p.pzt.sites) {
     const int panels = 4;
@@ -341,7 +346,8 @@ TEST(HubBeamFrequencyEquation, LimitsArePinnedFreeAndClampedFree) {
 
 // Same physics in both normalisations: frequencies, step responses, static gains.
 TEST(BeamModel, ResultsDoNotDependOnTheModeNormalisation) {
-  for (const DampingModel dm : {DampingModel::kCantilever, DampingModel::kCoupled}) {
+  for (const DampingModel dm :
+       {DampingModel::kCantilever, DampingModel::kCantileverWithFilms, DampingModel::kCoupled}) {
     for (const VibrationSensor sensor : {VibrationSensor::kPvdf, VibrationSensor::kStrainGauge}) {
       PlantParams p = paper_plant();
       p.damping_model = dm;
@@ -388,7 +394,8 @@ TEST(BeamModel, ResultsDoNotDependOnTheModeNormalisation) {
 
 // theta = (k_u / B_m)(t - M_00 / B_m) once the beam transients have died out.
 TEST(BeamModel, MotorStepRampsAtKthetaKuOverBmAfterTheLagM00OverBm) {
-  for (const DampingModel dm : {DampingModel::kCantilever, DampingModel::kCoupled}) {
+  for (const DampingModel dm :
+       {DampingModel::kCantilever, DampingModel::kCantileverWithFilms, DampingModel::kCoupled}) {
     PlantParams p = paper_plant();
     p.damping_model = dm;
     const BeamModel model(p);
@@ -451,7 +458,7 @@ TEST(BeamModel, SensorRowsFollowTheirDefinitions) {
   const BeamModel b(sg);
   const double tb = pv.beam.thickness_m;
   for (int i = 1; i <= 4; ++i) {
-    const ClampedFreeMode m(i, pv.beam.length_m);
+    const ClampedFreeMode m(i, pv.beam.length_m, kUnitTipScale);
     const double wv = pv.pvdf.d31_m_per_v * pv.pvdf.youngs_modulus_pa * pv.pvdf.width_m * tb /
                       (2.0 * pv.pvdf.capacitance_f) *
                       (m.value(pv.pvdf.end_m, 1) - m.value(pv.pvdf.start_m, 1));
@@ -461,6 +468,8 @@ TEST(BeamModel, SensorRowsFollowTheirDefinitions) {
                          g.bridge_excitation_v * g.amplifier_gain;
     EXPECT_NEAR(b.vibration_coefficients()(i - 1), gauge, 1e-14 * std::abs(gauge));
     EXPECT_DOUBLE_EQ(a.tip_mode_values()(i - 1), m.value(pv.beam.length_m, 0));
+    // unit_tip means what it says.
+    EXPECT_NEAR(a.tip_mode_values()(i - 1), 1.0, kBcTol) << "phi_" << i << "(L)";
   }
   EXPECT_EQ(a.C()(kThetaOutput, 0), pv.potentiometer.gain_v_per_rad);
   EXPECT_EQ(a.force_matrix()(0, kMotorInput), pv.hub.torque_constant_nm_per_v);
@@ -491,16 +500,66 @@ TEST(BeamModel, CoupledDampingModelGivesZetaOnEveryCoupledMode) {
   EXPECT_GT(std::abs(with_bm.damping()(1, 2)), 1e-6);
 }
 
-TEST(BeamModel, CantileverDampingIsTwoZetaMiiOmegaI) {
-  const PlantParams p = paper_plant();
-  const BeamModel model(p);
-  const auto f = model.cantilever_frequencies_hz();
-  EXPECT_EQ(model.damping()(0, 0), p.hub.viscous_friction_nm_s_per_rad);
-  for (int i = 1; i <= p.modes; ++i) {
-    const double expected = 2.0 * p.modal_damping * model.mass()(i, i) * 2.0 * std::numbers::pi *
-                            f[static_cast<std::size_t>(i - 1)];
-    EXPECT_NEAR(model.damping()(i, i), expected, 1e-14 * expected);
+// Eq. 9 as printed: H_ii = 2 zeta m_ii omega_i with the bare cantilever's omega_i. In closed
+// form, from the reference roots above (not the model's root finder or quadrature): with
+// phi_i = c x the classical shape, m_ii = c^2 rho A L and omega_i = (beta_i L)^2 / L^2
+// sqrt(EI / (rho A)), so H_ii = 2 zeta c^2 rho A L (beta_i L)^2 / L^2 sqrt(EI / (rho A)), in
+// either normalisation (c = 1/2 for unit tip, 1 / sqrt(rho A L) for unit mass). The films add
+// stiffness but no mass, so they must not change it.
+TEST(BeamModel, CantileverDampingUsesTheBareBeamOmegaInClosedForm) {
+  for (const ModeNormalisation norm : {ModeNormalisation::kUnitTip, ModeNormalisation::kUnitMass}) {
+    PlantParams p = paper_plant();
+    p.mode_normalisation = norm;
+    p.modes = 6;
+    ASSERT_EQ(p.damping_model, DampingModel::kCantilever);  // the default is Eq. 9 as printed
+    const BeamModel model(p);
+    const BeamParams& b = p.beam;
+    const double L = b.length_m;
+    const double rho_a = b.density_kg_m3 * b.width_m * b.thickness_m;
+    const double ei = b.youngs_modulus_pa * b.width_m * std::pow(b.thickness_m, 3) / 12.0;
+    const double c2 =
+        norm == ModeNormalisation::kUnitTip ? kUnitTipScale * kUnitTipScale : 1.0 / (rho_a * L);
+    EXPECT_EQ(model.damping()(0, 0), p.hub.viscous_friction_nm_s_per_rad);
+    const auto f = model.cantilever_frequencies_hz();
+    for (int i = 1; i <= p.modes; ++i) {
+      const double bl = kClampedFreeRoots[static_cast<std::size_t>(i - 1)];
+      const double omega = bl * bl / (L * L) * std::sqrt(ei / rho_a);
+      const double expected = 2.0 * p.modal_damping * c2 * rho_a * L * omega;
+      // The quadrature of m_ii and Ks_ii is converged to kQuadratureTol (test above).
+      EXPECT_NEAR(model.damping()(i, i), expected, kQuadratureTol * expected) << "mode " << i;
+      EXPECT_NEAR(2.0 * std::numbers::pi * f[static_cast<std::size_t>(i - 1)], omega,
+                  kQuadratureTol * omega)
+          << "mode " << i;
+      for (int j = 0; j <= p.modes; ++j) {
+        if (j != i) {
+          EXPECT_EQ(model.damping()(i, j), 0.0) << i << "," << j;
+        }
+      }
+    }
+    PlantParams bare = p;
+    bare.pzt.sites.clear();
+    EXPECT_TRUE(near_relative(model.damping(), BeamModel(bare).damping(), 1e-15));
   }
+}
+
+// cantilever_with_films: the film-stiffened diagonal estimate sqrt((Ks + K_P)_ii / M_ii), which
+// is stiffer than the bare beam on every mode the films bend (all of them here).
+TEST(BeamModel, CantileverWithFilmsUsesTheTotalStiffnessDiagonal) {
+  PlantParams p = paper_plant();
+  p.damping_model = DampingModel::kCantileverWithFilms;
+  const BeamModel films(p);
+  p.damping_model = DampingModel::kCantilever;
+  const BeamModel bare(p);
+  for (int i = 1; i <= p.modes; ++i) {
+    const double expected =
+        2.0 * p.modal_damping * std::sqrt(films.stiffness()(i, i) * films.mass()(i, i));
+    EXPECT_NEAR(films.damping()(i, i), expected, 1e-14 * expected) << "mode " << i;
+    EXPECT_GT(films.damping()(i, i), bare.damping()(i, i) * (1.0 + 1e-3)) << "mode " << i;
+  }
+  // Only H differs: the mass, stiffness and force are the same plant.
+  EXPECT_EQ(films.mass(), bare.mass());
+  EXPECT_EQ(films.stiffness(), bare.stiffness());
+  EXPECT_EQ(films.force_matrix(), bare.force_matrix());
 }
 
 void expect_invalid(const PlantParams& p, const std::string& key, const std::string& value) {

@@ -36,7 +36,7 @@ void write_metrics_json(JsonWriter& w, const RunMetrics& m) {
       w.null();
     }
   };
-  w.key("tip_max_14_15_mm").value(m.tip_max_14_15_mm);
+  optional("tip_max_14_15_mm", m.tip_max_14_15_mm);
   optional("tip_max_after_rotation_mm", m.tip_max_after_rotation_mm);
   optional("damping_ratio_pct", m.damping_ratio_pct);
   w.key("theta_final_deg").value(m.theta_final_deg);
