@@ -24,7 +24,7 @@ constexpr RealRange above(double lo, double hi) { return {lo, hi, true, false, f
 constexpr IntRange ints(std::int64_t lo, std::int64_t hi) { return {lo, hi}; }
 constexpr IntRange at_least(std::int64_t lo) { return {lo, std::numeric_limits<int>::max()}; }
 
-constexpr std::string_view kSchemeNames[] = {"NC", "MC", "PC", "MP", "MIMO"};
+using mpc::kSchemeNames;
 constexpr std::string_view kPdtShapeNames[] = {"first_order", "critically_damped"};
 constexpr std::string_view kCorrectionNames[] = {"bias", "slope", "observer"};
 constexpr std::string_view kDampingModelNames[] = {"cantilever", "cantilever_with_films",

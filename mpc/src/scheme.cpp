@@ -15,19 +15,8 @@
 namespace flexctl::mpc {
 
 std::string_view to_string(SchemeKind k) noexcept {
-  switch (k) {
-    case SchemeKind::kNC:
-      return "NC";
-    case SchemeKind::kMC:
-      return "MC";
-    case SchemeKind::kPC:
-      return "PC";
-    case SchemeKind::kMP:
-      return "MP";
-    case SchemeKind::kMIMO:
-      return "MIMO";
-  }
-  return "unknown";
+  const auto i = static_cast<std::size_t>(k);
+  return i < kSchemeNames.size() ? kSchemeNames[i] : std::string_view("unknown");
 }
 
 std::string_view to_string(Correction c) noexcept {
@@ -43,12 +32,20 @@ std::string_view to_string(Correction c) noexcept {
 }
 
 SchemeKind parse_scheme(std::string_view name) {
-  for (const SchemeKind k :
-       {SchemeKind::kNC, SchemeKind::kMC, SchemeKind::kPC, SchemeKind::kMP, SchemeKind::kMIMO}) {
+  for (const SchemeKind k : kAllSchemes) {
     if (name == to_string(k)) return k;
   }
-  throw std::invalid_argument("unknown scheme '" + std::string(name) +
-                              "' (expected NC, MC, PC, MP or MIMO)");
+  throw std::invalid_argument("unknown scheme '" + std::string(name) + "' (expected " +
+                              scheme_name_list() + ")");
+}
+
+std::string scheme_name_list() {
+  std::string s;
+  for (std::size_t i = 0; i < kSchemeNames.size(); ++i) {
+    if (i > 0) s += i + 1 == kSchemeNames.size() ? " or " : ", ";
+    s += kSchemeNames[i];
+  }
+  return s;
 }
 
 namespace {

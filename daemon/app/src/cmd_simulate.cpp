@@ -144,10 +144,7 @@ std::string custom_note(const config::Config& cfg, const PaperTable* table) {
 }
 
 std::vector<mpc::SchemeKind> schemes_of(const std::string& name) {
-  if (name == "all") {
-    return {mpc::SchemeKind::kNC, mpc::SchemeKind::kMC, mpc::SchemeKind::kPC, mpc::SchemeKind::kMP,
-            mpc::SchemeKind::kMIMO};
-  }
+  if (name == "all") return {mpc::kAllSchemes.begin(), mpc::kAllSchemes.end()};
   return {mpc::parse_scheme(name)};
 }
 

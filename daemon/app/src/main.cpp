@@ -15,6 +15,7 @@
 
 #include "flexctl/app/commands.hpp"
 #include "flexctl/config/config.hpp"
+#include "flexctl/mpc/scheme.hpp"
 #include "flexctl/runtime/rt.hpp"
 #include "flexctl/version.hpp"
 
@@ -44,6 +45,14 @@ flexctl::config::Config load_config(const GlobalOptions& g) {
   req.config_file = g.config_file;
   req.overrides = g.overrides;
   return flexctl::config::load(req);
+}
+
+/// The names --scheme accepts: every scheme, and `all` where several can run.
+std::vector<std::string> scheme_choices(bool with_all) {
+  std::vector<std::string> names(flexctl::mpc::kSchemeNames.begin(),
+                                 flexctl::mpc::kSchemeNames.end());
+  if (with_all) names.emplace_back("all");
+  return names;
 }
 
 /// Global options go on the app and every subcommand, so they work before or after it.
@@ -88,8 +97,8 @@ int main(int argc, char** argv) {
   flexctl::app::SimulateOptions sim;
   CLI::App* simulate = app.add_subcommand(
       "simulate", "Run schemes on the simulated rig faster than real time; report Table 4");
-  simulate->add_option("--scheme", sim.scheme, "NC, MC, PC, MP, MIMO or all")
-      ->check(CLI::IsMember({"NC", "MC", "PC", "MP", "MIMO", "all"}))
+  simulate->add_option("--scheme", sim.scheme, flexctl::mpc::scheme_name_list() + ", or all")
+      ->check(CLI::IsMember(scheme_choices(true)))
       ->default_val("all");
   simulate->add_option("--duration", sim.duration_s, "Simulated seconds per scheme")
       ->check(CLI::Range(0.01, 3600.0))
@@ -122,8 +131,8 @@ int main(int argc, char** argv) {
   flexctl::app::AnalyzeOptions analyze_opt;
   CLI::App* analyze = app.add_subcommand(
       "analyze", "Closed-loop poles and stability of a tuning on the configured plant");
-  analyze->add_option("--scheme", analyze_opt.scheme, "NC, MC, PC, MP or MIMO")
-      ->check(CLI::IsMember({"NC", "MC", "PC", "MP", "MIMO"}))
+  analyze->add_option("--scheme", analyze_opt.scheme, flexctl::mpc::scheme_name_list())
+      ->check(CLI::IsMember(scheme_choices(false)))
       ->default_val("MP");
   analyze->add_flag("--json", analyze_opt.json, "Print one JSON object");
   analyze->add_option("--model", analyze_opt.model_path,
@@ -132,8 +141,8 @@ int main(int argc, char** argv) {
   flexctl::app::RunCommandOptions run_opt;
   CLI::App* run = app.add_subcommand(
       "run", "Control in real time (SCHED_FIFO loop) on the configured DAQ backend");
-  run->add_option("--scheme", run_opt.scheme, "NC, MC, PC, MP or MIMO")
-      ->check(CLI::IsMember({"NC", "MC", "PC", "MP", "MIMO"}))
+  run->add_option("--scheme", run_opt.scheme, flexctl::mpc::scheme_name_list())
+      ->check(CLI::IsMember(scheme_choices(false)))
       ->default_val("MP");
   run->add_option("--backend", run_opt.backend, "sim or comedi (default: daq.backend)")
       ->check(CLI::IsMember({"sim", "comedi"}));

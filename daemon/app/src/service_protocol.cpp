@@ -1,5 +1,6 @@
 #include "flexctl/app/service_protocol.hpp"
 
+#include <algorithm>
 #include <charconv>
 #include <cmath>
 #include <cstdint>
@@ -95,8 +96,9 @@ ParseResult parse_request(std::string_view line) {
       return std::string("usage: run <NC|MC|PC|MP|MIMO> [setpoint_deg] [duration_s]");
     }
     const std::string_view s = words[1];
-    if (s != "NC" && s != "MC" && s != "PC" && s != "MP" && s != "MIMO") {
-      return "unknown scheme '" + std::string(s) + "' (NC, MC, PC, MP or MIMO)";
+    if (std::find(mpc::kSchemeNames.begin(), mpc::kSchemeNames.end(), s) ==
+        mpc::kSchemeNames.end()) {
+      return "unknown scheme '" + std::string(s) + "' (" + mpc::scheme_name_list() + ")";
     }
     req.kind = Request::Kind::kRun;
     req.scheme = mpc::parse_scheme(s);

@@ -4,7 +4,9 @@
 /// Tuning of the predictive controllers (`controller.*` in the configuration). Plain structs with
 /// the paper-simulation defaults (README, "How close to the paper"); presets override what differs.
 
+#include <array>
 #include <cstdint>
+#include <string_view>
 
 namespace flexctl::mpc {
 
@@ -16,6 +18,13 @@ enum class SchemeKind : std::uint8_t {
   kMP,    ///< MIMO[A11; A21] <- v_m plus SISO[A22] <- v_p
   kMIMO,  ///< centralised [A11 A12; A21 A22] <- (v_m, v_p)
 };
+
+/// Every scheme: the paper's four, then the centralised one.
+inline constexpr std::array<SchemeKind, 5> kAllSchemes = {
+    SchemeKind::kNC, SchemeKind::kMC, SchemeKind::kPC, SchemeKind::kMP, SchemeKind::kMIMO};
+/// The schemes' names, the one spelling of them (configuration, command line, protocol, JSON),
+/// indexed like kAllSchemes.
+inline constexpr std::array<std::string_view, 5> kSchemeNames = {"NC", "MC", "PC", "MP", "MIMO"};
 
 /// Prediction horizon P per CV [samples].
 struct PredictionHorizons {

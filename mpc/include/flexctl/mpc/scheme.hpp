@@ -8,6 +8,7 @@
 #include <cstdint>
 #include <limits>
 #include <memory>
+#include <string>
 #include <string_view>
 #include <vector>
 
@@ -20,9 +21,11 @@
 
 namespace flexctl::mpc {
 
-/// Parses "NC", "MC", "PC", "MP", "MIMO". @throws std::invalid_argument otherwise.
+/// Parses a name of kSchemeNames. @throws std::invalid_argument otherwise.
 [[nodiscard]] SchemeKind parse_scheme(std::string_view name);
-/// "NC", "MC", ... @note Real-time safe.
+/// "NC, MC, PC, MP or MIMO": the names of every scheme, for messages.
+[[nodiscard]] std::string scheme_name_list();
+/// The scheme's name in kSchemeNames. @note Real-time safe.
 [[nodiscard]] std::string_view to_string(SchemeKind k) noexcept;
 /// "bias", "slope", "observer" (the `controller.correction` values). @note Real-time safe.
 [[nodiscard]] std::string_view to_string(Correction c) noexcept;
