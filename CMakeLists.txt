@@ -28,11 +28,11 @@ if(FLEXCTL_WITH_COMEDI)
   pkg_check_modules(COMEDI REQUIRED IMPORTED_TARGET comedilib)
 endif()
 
-# Every shared library costs about 1 ms of process start on the paravirtualised machines CI and
-# the lab PC run on (mapping, relocation and page faults), against a 10 ms budget for a whole
-# `flexctl simulate --scheme all`. So the libraries Debian also ships as archives are linked
-# statically, spdlog and fmt are used header-only, and the flexctl executable carries its own
-# libstdc++ (FLEXCTL_STATIC_DEPS=OFF links everything shared).
+# Every shared library adds mapping, relocation and page faults to the start of every command, a
+# large part of a short `flexctl simulate` on the paravirtualised machines CI and the lab PC run
+# on (docs/benchmarks.md, "Process start"). So the libraries Debian also ships as archives are
+# linked statically, spdlog and fmt are used header-only, and the flexctl executable carries its
+# own libstdc++ (FLEXCTL_STATIC_DEPS=OFF links everything shared).
 option(FLEXCTL_STATIC_DEPS "Link yaml-cpp, libcomedi and libstdc++ statically into flexctl" ON)
 add_library(flexctl_yaml INTERFACE)
 add_library(flexctl_comedi INTERFACE)

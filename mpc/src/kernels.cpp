@@ -32,8 +32,9 @@ __attribute__((target_clones("avx2", "default"))) void block_correlate(double* _
   for (std::size_t q = 0; q < B; ++q) wb[q] = Vec4{w[q], w[q], w[q], w[q]};
   std::size_t e = 0;
   // One vector of four samples per step: the B adds of a sample form a dependent chain, but the
-  // steps are independent and the out-of-order core overlaps them, which measured faster than
-  // two or four accumulators per step (those spill the broadcast moves in AVX2's 16 registers).
+  // steps are independent and the out-of-order core overlaps them, which is faster than two or
+  // four accumulators per step: those spill the broadcast moves out of AVX2's 16 registers
+  // (docs/benchmarks.md, "Profile kernel").
   for (; e + 4 <= n; e += 4) {
     Vec4 a, cq;
     load(a, y + e);

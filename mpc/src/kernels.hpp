@@ -12,9 +12,9 @@ void axpy(double* y, const double* x, double alpha, std::size_t n) noexcept;
 
 /// Moves per deferred block B of the predicted profiles: the far part of B moves is applied
 /// together, so each far profile sample is read and written once per B samples instead of once
-/// per move. The arithmetic per sample is the same for any B; 8 measured fastest with AVX2
-/// (4, 12 and 16: 1.5, 1.15 and 1.35 times slower per sample: fewer moves leave the kernel
-/// bound by profile traffic, more spill the broadcast moves out of the 16 vector registers).
+/// per move. The arithmetic per sample is the same for any B; fewer moves leave the kernel bound
+/// by profile traffic, more spill the broadcast moves out of AVX2's 16 vector registers, and 8
+/// is fastest between the two (docs/benchmarks.md, "Profile kernel").
 /// The exact read window grows by B samples (see PredictedProfiles).
 inline constexpr std::size_t kFarBlock = 8;
 

@@ -35,7 +35,7 @@ void refine(const Eigen::MatrixXd& A, Eigen::MatrixXd& B, Eigen::MatrixXd& C,
             const Eigen::MatrixXd& a, Eigen::Index p, Eigen::Index m, Eigen::Index nm) {
   const Eigen::Index n = A.rows();
   // One regressor buffer for both problems, factorised in place: each is Nm x n doubles, and
-  // fresh pages cost about 10 us each on a paravirtualised guest.
+  // fresh pages are costly on a paravirtualised guest (docs/benchmarks.md, "Page faults").
   Eigen::MatrixXd buffer(nm * std::max(p, m), n);
   // B: for every MV column j, [C S_1; ...; C S_Nm] b_j = [a_1(:, j); ...]. The rows of a are
   // already stacked that way.

@@ -1,5 +1,5 @@
 // flexctl: the command line. Parses, loads the effective configuration and hands over to the
-// subcommand functions of commands.hpp. One of the two places that catch (STYLE.md): every
+// subcommand functions of commands.hpp. One of the two places that catch (docs/architecture.md): every
 // error becomes a message and an exit code here.
 
 #include <spdlog/sinks/stdout_color_sinks.h>

@@ -8,7 +8,7 @@ CASE is one of the keys of CASES below (fault kinds of sim.fault.* per channel, 
 vibration limits, SIGINT/SIGTERM mid-run, a clean end, safe-outputs, the 60 s run).
 Exit 0 when the case behaves as specified, 1 (with the reasons) when not.
 
-Every run checks what the end of a run must leave behind, whatever ended it (DESIGN.md 5, 7):
+Every run checks what the end of a run must leave behind, whatever ended it (docs/outputs.md):
 the exit code (0 clean end or signal, 3 fault), a whole telemetry CSV (comment lines, header,
 rows, the `# dropped N records` trailer, a final newline) whose sample column has no gap and whose
 last row has both outputs at 0 V, the JSON `loop` object agreeing with the CSV, and after a fault
@@ -67,7 +67,7 @@ def sets(**kv):
 
 
 class Telemetry:
-    """The CSV as DESIGN.md 7 specifies it, parsed strictly."""
+    """The CSV as docs/outputs.md specifies it, parsed strictly."""
 
     def __init__(self, path):
         with open(path, newline="") as f:

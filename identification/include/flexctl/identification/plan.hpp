@@ -1,7 +1,7 @@
 #pragma once
 
 /// @file
-/// Open-loop step-test plans for identification (DESIGN.md section 4): a table of actuator
+/// Open-loop step-test plans for identification (README, "Identification"): a table of actuator
 /// voltages per sample, built once at setup, and a player the real-time loop steps through it.
 ///
 /// Layout: one block per MV, motor first, then PZT; the other MV is at 0 V throughout a block.

@@ -3,8 +3,8 @@
 /// @file
 /// The `flexctl` subcommands as functions of the effective configuration and their options, so
 /// the command line (main.cpp) only parses and tests can call them. Each returns the process
-/// exit code of DESIGN.md section 7 (0 success, 2 usage or configuration error, 3 run ended by
-/// a fault, 1 internal error) or throws (config::ConfigError / std::invalid_argument -> 2).
+/// exit code of docs/outputs.md (0 success, 2 usage or configuration error, 3 run ended by a
+/// fault, 1 internal error) or throws (config::ConfigError / std::invalid_argument -> 2).
 
 #include <optional>
 #include <string>
@@ -42,7 +42,7 @@ struct ModelOptions {
 /// `flexctl analyze`: closed-loop poles and stability of a tuning on the configured plant.
 struct AnalyzeOptions {
   std::string scheme = "MP";  ///< NC, MC, PC, MP or MIMO
-  bool json = false;          ///< DESIGN.md section 7's JSON instead of text
+  bool json = false;          ///< the JSON of docs/outputs.md instead of text
   std::string model_path;     ///< controllers on this model file's step models; empty = exact
 };
 [[nodiscard]] int cmd_analyze(const config::Config& cfg, const AnalyzeOptions& opt);

@@ -1,7 +1,7 @@
 #pragma once
 
 /// @file
-/// `flexctl identify` (DESIGN.md section 4): the step-test plan of `identification.*` played
+/// `flexctl identify` (README, "Identification"): the step-test plan of `identification.*` played
 /// sample by sample through the loop's own runtime::ControlCycle, supervisor and DAQ, then
 /// estimated off the real-time thread into a model file.
 ///

@@ -4,8 +4,8 @@
 /// The three libsystemd calls `flexctl serve` makes (sd_notify, sd_watchdog_enabled and
 /// sd_journal_send), with libsystemd loaded by dlopen on first use instead of linked. Only
 /// `serve` talks to systemd; linked, libsystemd and the six compression and crypto libraries it
-/// needs would be mapped and relocated at the start of every command, about 2 ms a process on
-/// the paravirtualised machines this runs on, a fifth of the `simulate --scheme all` budget.
+/// needs would be mapped and relocated at the start of every command (docs/benchmarks.md,
+/// "Process start").
 
 #include <spdlog/sinks/sink.h>
 

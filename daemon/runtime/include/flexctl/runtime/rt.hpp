@@ -63,7 +63,8 @@ std::size_t prefault_stack(std::size_t kib) noexcept;
 
 /// Keeps freed heap memory in the process: no trimming and no mmap for large blocks (glibc
 /// mallopt), so a block freed and allocated again reuses pages that are already mapped instead
-/// of faulting in fresh ones (about 10 us a page on a paravirtualised guest). Process-wide.
+/// of faulting in fresh ones (costly on a paravirtualised guest: docs/benchmarks.md, "Page
+/// faults"). Process-wide.
 /// @note Not real-time safe.
 void retain_freed_heap() noexcept;
 

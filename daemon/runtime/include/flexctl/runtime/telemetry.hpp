@@ -2,7 +2,7 @@
 
 /// @file
 /// Telemetry: cycle records leave the real-time thread through a preallocated SPSC ring
-/// (moodycamel::ReaderWriterQueue) to a writer thread that writes the CSV of DESIGN.md section 7.
+/// (moodycamel::ReaderWriterQueue) to a writer thread that writes the CSV of docs/outputs.md.
 ///
 /// File layout: `#` comment lines (title, version and git revision, start time, period, units,
 /// the configuration summary), the header row, one row per record in sample order, and at the
