@@ -1,5 +1,5 @@
 # Comedi backend tests: the real libcomedi against a test-only fake of the kernel ioctl ABI
-# (fakecomedi/, shared/notes/comedi-abi.md section 7). Nothing here is installed.
+# (fakecomedi/, described in docs/comedi-fake.md). Nothing here is installed.
 if(NOT FLEXCTL_WITH_COMEDI)
   return()
 endif()
@@ -28,7 +28,8 @@ target_link_libraries(fakecomedi PRIVATE flexctl::hal ${CMAKE_DL_LIBS} flexctl_w
 target_link_options(fakecomedi PRIVATE -Wl,--exclude-libs,ALL)
 
 # What to put in LD_PRELOAD to run a program against the fake. Under FLEXCTL_SANITIZE the fake
-# is instrumented, so the sanitizer runtimes must come first (notes/comedi-abi.md pitfall 12).
+# is instrumented, so the sanitizer runtimes must come first (docs/comedi-fake.md, 'Pitfalls',
+# 'The sanitizer runtime comes first').
 # Tests in other directories (the flexctl end-to-end runs) can use
 #   LD_PRELOAD=$<TARGET_PROPERTY:fakecomedi,FAKECOMEDI_RUNTIME_PRELOAD>$<TARGET_FILE:fakecomedi>
 # (a target property, so the order in which directories are configured does not matter).

@@ -1,6 +1,7 @@
 // Comedi's own tools against the LD_PRELOADed fake: they print "BUG ..." lines or fail when a
-// fake drifts from the kernel ABI (notes/comedi-abi.md section 7), and they exercise the
-// out-of-process configuration (FAKECOMEDI_* variables) the end-to-end runs rely on.
+// fake drifts from the kernel ABI (docs/comedi-fake.md, 'Detecting drift from the real ABI'),
+// and they exercise the out-of-process configuration (FAKECOMEDI_* variables) the end-to-end
+// runs rely on.
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -41,7 +42,8 @@ ToolRun run_with_fake(const std::string& env, const std::string& command) {
   return r;
 }
 
-// The fake served the tool (a wrong LD_PRELOAD only earns an ld.so warning, pitfall 14).
+// The fake served the tool: a wrong LD_PRELOAD only earns an ld.so warning (docs/comedi-fake.md,
+// 'Pitfalls', 'A wrong LD_PRELOAD is only a warning').
 void expect_fake_served(const ToolRun& r, const std::string& node) {
   ASSERT_THAT(r.output, HasSubstr("fakecomedi: " + node + " ioctl"))
       << "the fake was not preloaded:\n"

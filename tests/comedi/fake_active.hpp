@@ -1,8 +1,10 @@
 #pragma once
 
 // The first assertion of every test linked with the fake: libcomedi must reach the fake, not
-// libc. With hidden interposers (notes/comedi-abi.md pitfall 11) the symbol lookup that
-// libcomedi.so does would find libc's ioctl and comedi_open would fail with ENOENT instead.
+// libc. With hidden interposers (docs/comedi-fake.md, 'Pitfalls', 'Hidden interposers') the
+// symbol lookup that libcomedi.so does would find libc's ioctl and comedi_open would fail with
+// ENOENT instead; libcomedi.a would still bind to them at link time, so the check below compares
+// the dynamic lookup with this executable's own definitions rather than relying on a failure.
 
 #include <dlfcn.h>
 #include <fcntl.h>

@@ -1,6 +1,7 @@
 // The kernel side of the Comedi ioctl ABI for the fake boards, with the errno rules of
-// drivers/comedi/comedi_fops.c (see shared/notes/comedi-abi.md section 3). Written from the uapi
-// header; every function runs under the fake's mutex, like the kernel's dev->mutex.
+// drivers/comedi/comedi_fops.c (see docs/comedi-fake.md, 'The kernel ABI it implements').
+// Written from the uapi header; every function runs under the fake's mutex, like the kernel's
+// dev->mutex.
 
 #include <errno.h>
 

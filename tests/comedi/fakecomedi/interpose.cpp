@@ -5,7 +5,8 @@
 // descriptors share COMEDI_LOCKs, and locks go away with the last close, as in the kernel).
 // fcntl(F_DUPFD) copies are not tracked (they behave as a plain memfd: ioctl gives ENOTTY);
 // raw syscalls, io_uring and static executables bypass the fake altogether.
-// Rules that keep this working inside any process (shared/notes/comedi-abi.md section 5):
+// Rules that keep this working inside any process (docs/comedi-fake.md, 'Rules inside the
+// process'):
 // - no static constructors and no iostreams: open() can run before any constructor; the state is
 //   created on first use under one pthread mutex that is constant-initialised;
 // - libc is reached through dlsym(RTLD_NEXT) on first use; the interposers have default
