@@ -247,6 +247,11 @@ const ConfigField kConfigFields[] = {
 
     INT(telemetry.ring_capacity, "records",
         "SPSC ring size before records are dropped (and counted)", ints(16, 16777216)),
+    INT(telemetry.keep_runs, "runs",
+        "run directories the service keeps, oldest deleted first (0: no limit)", ints(0, 1000000)),
+    FLEXCTL_U64(Config, telemetry.keep_bytes,
+                "bytes of run directories the service keeps, oldest deleted first [bytes] "
+                "(0: no limit)"),
 
     REAL(identification.motor_amplitude_v, "V", "v_m pulse amplitude at the actuator", kPositive),
     REAL(identification.pzt_amplitude_v, "V", "v_p step amplitude at the actuator", kPositive),

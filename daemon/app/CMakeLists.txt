@@ -9,12 +9,20 @@ add_library(flexctl_app
   src/identify.cpp
   src/systemd.cpp
   src/rig.cpp
+  src/json_reader.cpp
+  src/progress.cpp
+  src/run_dir.cpp
+  src/run_report.cpp
+  src/daq_lock.cpp
+  src/scheme_run.cpp
+  src/identify_job.cpp
   src/run_slot.cpp
   src/control_socket.cpp
   src/service_protocol.cpp
   src/service_status.cpp
   src/service.cpp
   src/client.cpp
+  src/client_job.cpp
   src/cmd_analyze.cpp
   src/cmd_simulate.cpp
   src/cmd_model.cpp

@@ -683,6 +683,8 @@ TEST(ConfigKeys, TheKeyListIsTheDocumentedOne) {
       "supervisor.qp_iteration_limit_burst",
       "supervisor.history_cycles",
       "telemetry.ring_capacity",
+      "telemetry.keep_runs",
+      "telemetry.keep_bytes",
       "identification.motor_amplitude_v",
       "identification.pzt_amplitude_v",
       "identification.motor_pulse_s",

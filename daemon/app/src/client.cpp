@@ -1,12 +1,16 @@
 #include "flexctl/app/client.hpp"
 
+#include <signal.h>
 #include <sys/socket.h>
 #include <sys/time.h>
 #include <sys/un.h>
 #include <unistd.h>
 
 #include <cerrno>
+#include <cstdlib>
 #include <cstring>
+#include <fstream>
+#include <variant>
 
 namespace flexctl::app {
 
@@ -22,7 +26,9 @@ std::string client_request(const std::filesystem::path& socket_path, std::string
   sockaddr_un addr{};
   addr.sun_family = AF_UNIX;
   if (path.empty() || path.size() >= sizeof(addr.sun_path)) {
-    throw std::invalid_argument("socket path '" + path + "' is empty or too long");
+    throw std::invalid_argument("--socket '" + path +
+                                "' is empty or too long for a Unix socket (at most " +
+                                std::to_string(sizeof(addr.sun_path) - 1) + " bytes)");
   }
   std::memcpy(addr.sun_path, path.c_str(), path.size() + 1);
   const int fd = ::socket(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0);
@@ -34,7 +40,12 @@ std::string client_request(const std::filesystem::path& socket_path, std::string
   if (::connect(fd, reinterpret_cast<const sockaddr*>(&addr), sizeof addr) != 0) {
     const int err = errno;
     if (err == ENOENT || err == ECONNREFUSED || err == ENOTDIR) {
-      throw NoDaemonError("no flexctl daemon listens on " + path + " (" + errno_text(err) + ")");
+      throw NoDaemonError("no flexctl serve listens on " + path + " (" + errno_text(err) +
+                          "); start the service, or check --socket / FLEXCTL_SOCKET");
+    }
+    if (err == EACCES) {
+      throw NoDaemonError("no permission to connect to " + path +
+                          " (the socket is for the service's group)");
     }
     throw std::runtime_error("cannot connect to " + path + ": " + errno_text(err));
   }
@@ -71,6 +82,48 @@ std::string client_request(const std::filesystem::path& socket_path, std::string
     if (n == 0) throw std::runtime_error("the daemon on " + path + " closed the connection");
     answer.append(buf, static_cast<std::size_t>(n));
   }
+}
+
+std::string socket_path_from(const std::string& option, const std::string& fallback) {
+  if (!option.empty()) return option;
+  if (const char* env = std::getenv("FLEXCTL_SOCKET"); env != nullptr && *env != '\0') return env;
+  return fallback;
+}
+
+JsonValue service_request(const std::filesystem::path& socket_path, std::string_view line,
+                          std::chrono::milliseconds timeout) {
+  const std::string answer = client_request(socket_path, line, timeout);
+  auto parsed = parse_json(
+      answer, JsonLimits{.max_depth = 16, .max_items = 1u << 20, .max_bytes = 16u << 20});
+  if (const auto* err = std::get_if<std::string>(&parsed)) {
+    throw std::runtime_error("the service on " + socket_path.string() +
+                             " answered something that is not the protocol's JSON: " + *err);
+  }
+  JsonValue v = std::move(std::get<JsonValue>(parsed));
+  const JsonValue* ok = v.is_object() ? v.find("ok") : nullptr;
+  if (ok == nullptr || !ok->is_bool()) {
+    throw std::runtime_error("the service on " + socket_path.string() +
+                             " answered an object without \"ok\"");
+  }
+  if (!ok->as_bool()) {
+    const JsonValue* e = v.find("error");
+    const JsonValue* code = e != nullptr ? e->find("code") : nullptr;
+    const JsonValue* msg = e != nullptr ? e->find("message") : nullptr;
+    throw ServiceError(code != nullptr && code->is_string() ? code->as_string() : "unknown",
+                       msg != nullptr && msg->is_string() ? msg->as_string() : answer);
+  }
+  return v;
+}
+
+std::optional<int> service_pid(const std::filesystem::path& socket_path) {
+  const std::filesystem::path file =
+      (socket_path.has_parent_path() ? socket_path.parent_path() : std::filesystem::path(".")) /
+      "flexctl.pid";
+  std::ifstream f(file);
+  long pid = 0;
+  if (!(f >> pid) || pid <= 1 || pid > 0x7fffffff) return std::nullopt;
+  if (::kill(static_cast<pid_t>(pid), 0) != 0 && errno == ESRCH) return std::nullopt;
+  return static_cast<int>(pid);
 }
 
 }  // namespace flexctl::app

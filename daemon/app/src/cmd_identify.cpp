@@ -10,11 +10,18 @@
 #include <stdexcept>
 #include <thread>
 
+#include "flexctl/app/client.hpp"
+#include "flexctl/app/client_job.hpp"
 #include "flexctl/app/commands.hpp"
+#include "flexctl/app/daq_lock.hpp"
 #include "flexctl/app/identify.hpp"
+#include "flexctl/app/identify_job.hpp"
 #include "flexctl/app/json.hpp"
+#include "flexctl/app/json_reader.hpp"
 #include "flexctl/app/plots.hpp"
+#include "flexctl/app/progress.hpp"
 #include "flexctl/app/rig.hpp"
+#include "flexctl/app/run_dir.hpp"
 #include "flexctl/app/setup.hpp"
 #include "flexctl/hal/sim_daq.hpp"
 #include "flexctl/mpc/units.hpp"
@@ -23,66 +30,6 @@
 namespace flexctl::app {
 
 namespace {
-
-void print_progress(const IdentificationRun& run, const runtime::LiveStatus& s, double k_theta) {
-  const double total_s = run.plan().duration_s();
-  const auto sample = static_cast<std::int64_t>(s.sample);
-  std::fprintf(stderr,
-               "\r\033[Kidentify t %7.1f / %.0f s  %-18s theta %6.2f deg  v_m %6.2f V  v_p %6.1f V",
-               s.t_s, total_s, describe_sample(run.plan(), sample).c_str(),
-               mpc::theta_deg_of(s.y[0], k_theta), s.u_applied[0], s.u_applied[1]);
-}
-
-void write_pair_json(JsonWriter& j, const identification::PairReport& p) {
-  j.begin_object();
-  j.key("integrating").value(p.integrating);
-  j.key("gain").value(p.gain);
-  j.key("slope").value(p.slope);
-  j.key("settling_time_s").value(p.settling_time_s);
-  j.key("suggested_horizon").value(p.suggested_horizon);
-  j.key("normalised_residual").value(p.normalised_residual);
-  j.key("residual_to_noise").value(p.residual_to_noise);
-  j.key("snr").value(p.snr);
-  j.key("significant").value(p.significant);
-  j.end_object();
-}
-
-/// The fault that ended the run, with the sample, its place in the plan and the outputs of
-/// that sample (0 V: the cycle zeroed them in the sample the fault latched).
-int report_fault(const IdentificationRun& run, const config::Config& cfg, bool json) {
-  const std::optional<runtime::FaultReport>& f = run.loop().last_fault();
-  std::string what = "fault";
-  mpc::Vec2 u{0.0, 0.0};
-  std::uint64_t sample = 0;
-  double t_s = 0.0;
-  if (f) {
-    what = describe(f->info);
-    if (!f->detail.empty()) what += " (" + f->detail + ")";
-    sample = f->sample;
-    t_s = f->t_s;
-    if (!f->cycles.empty()) u = f->cycles.back().u_applied;
-  }
-  const std::string place = describe_sample(run.plan(), static_cast<std::int64_t>(sample));
-  spdlog::error(
-      "identification aborted at t = {:.2f} s (sample {}, {}): {}; every output was set to 0 V "
-      "in that sample (v_m {:g} V, v_p {:g} V); no model written",
-      t_s, sample, place, what, u[0], u[1]);
-  if (json) {
-    JsonWriter j;
-    j.begin_object().key("identify").begin_object();
-    j.key("backend").value(cfg.daq.backend);
-    j.key("exit").value(to_string(run.loop().stats().exit));
-    j.key("fault").value(to_string(f ? f->info.fault : runtime::Fault::kNone));
-    j.key("description").value(what);
-    j.key("sample").value(static_cast<unsigned long long>(sample));
-    j.key("t_s").value(t_s);
-    j.key("segment").value(place);
-    j.key("u_applied_v").begin_array().value(u[0]).value(u[1]).end_array();
-    j.end_object().end_object();
-    std::cout << j.str() << "\n";
-  }
-  return run.loop().stats().exit == runtime::LoopExit::kInternalError ? kExitInternal : kExitFault;
-}
 
 /// Identified (and, on the sim, exact) step responses as CSV and figure; false if plotting
 /// failed.
@@ -111,100 +58,106 @@ bool plot(const IdentifyOptions& opt, const config::Config& cfg, const hal::Beam
   return true;
 }
 
-}  // namespace
-
-int cmd_identify(const config::Config& cfg, const IdentifyOptions& opt) {
-  if (opt.out.empty()) throw std::invalid_argument("identify needs --out MODEL.yaml");
-  const std::filesystem::path out(opt.out);
-  const std::filesystem::path parent = out.has_parent_path() ? out.parent_path() : ".";
-  if (!std::filesystem::is_directory(parent)) {
-    // Found now, not after minutes of stepping the rig.
-    throw std::invalid_argument("--out " + opt.out + ": directory " + parent.string() +
-                                " does not exist");
+/// Prints a finished identification as `identify` does, here or from the service; returns its
+/// exit code.
+int print_identify(const IdentifyReport& r, bool json) {
+  if (!r.error.empty()) {
+    if (r.exit_code == kExitOk) {
+      spdlog::warn("{}", r.error);
+    } else {
+      spdlog::error("{}", r.error);
+    }
   }
+  if (json) {
+    std::cout << r.json << "\n";
+  } else if (r.error.empty()) {
+    std::fputs(r.text.c_str(), stdout);
+  }
+  return r.exit_code;
+}
+
+int identify_on_service(const std::string& socket, const IdentifyOptions& opt) {
+  if (opt.config.given) {
+    throw std::invalid_argument(
+        "with --socket the service's configuration applies: --preset, --config, --set and "
+        "--backend go to flexctl serve, not to identify");
+  }
+  if (!opt.out.empty() || !opt.run_dir.empty() || !opt.plot_dir.empty() || opt.real_time) {
+    throw std::invalid_argument(
+        "with --socket the model and the run's data go to the service's state directory (the "
+        "answer names model_path and run_dir); --out, --run-dir, --plot and --real-time are for "
+        "local identification");
+  }
+  const JsonValue last = run_served_job(socket, R"({"cmd":"identify"})");
+  IdentifyReport r;
+  const JsonValue* report = last.find("report");
+  const JsonValue* report_text = last.find("report_text");
+  const JsonValue* code = last.find("exit_code");
+  if (report == nullptr || report_text == nullptr || code == nullptr || !code->is_number() ||
+      !report_text->is_string()) {
+    throw std::runtime_error("the service's last_run carries no identification report");
+  }
+  // Written again by the same writer: the same members in the same order, the numbers at the
+  // writer's precision, so it reads exactly as a local identify --json.
+  JsonWriter j;
+  write_json_value(j, *report);
+  r.json = j.str();
+  r.exit_code = static_cast<int>(code->as_number());
+  r.text = report_text->as_string();
+  if (r.exit_code != kExitOk || r.text.rfind("flexctl identify:", 0) != 0) {
+    r.error = r.text;
+    while (!r.error.empty() && r.error.back() == '\n') r.error.pop_back();
+  }
+  return print_identify(r, opt.json);
+}
+
+int identify_locally(const config::Config& cfg, const IdentifyOptions& opt) {
+  // Found now, not after minutes of stepping the rig.
+  if (!opt.out.empty()) check_writable_file(opt.out, "--out");
+  if (!opt.plot_dir.empty()) check_writable_dir(opt.plot_dir, "--plot");
+  if (!opt.run_dir.empty()) prepare_out_dir(opt.run_dir, opt.overwrite);
   const bool sim = cfg.daq.backend == "sim";
   // Only the simulated rig can run ahead of the clock; hardware is always played in real time.
   const bool real_time = !sim || opt.real_time;
+  const DaqLock lock(cfg, "", false);
   const hal::BeamModel plant(cfg.plant);
-  const Rig rig = open_rig(cfg, plant, real_time);
-  const runtime::RunOptions ro =
-      run_options(cfg, rig, real_time ? runtime::LoopMode::kRealTime : runtime::LoopMode::kStepped,
-                  "flexctl identify (" + cfg.daq.backend + ")", false);
-  IdentificationRun run(cfg, *rig.daq, ro);
-  spdlog::info(
-      "identify on {}{}: {} samples ({:.0f} s of test), {} repeats per MV, v_m {:g} V, "
-      "v_p {:g} V, travel limit {:g} deg",
-      cfg.daq.backend, real_time ? " in real time" : ", stepped time", run.plan().length(),
-      run.plan().duration_s(), cfg.identification.repeats, cfg.identification.motor_amplitude_v,
-      cfg.identification.pzt_amplitude_v, cfg.identification.travel_limit_deg);
-
-  const auto wall0 = std::chrono::steady_clock::now();
-  run.start();
+  Rig rig = open_rig(cfg, plant, real_time);
+  const std::filesystem::path dir = opt.run_dir.empty() ? new_run_dir(kDefaultRunsDir, "identify")
+                                                        : std::filesystem::path(opt.run_dir);
+  IdentifyJob job(
+      cfg, rig, dir,
+      IdentifySpec{.mode = real_time ? runtime::LoopMode::kRealTime : runtime::LoopMode::kStepped,
+                   .model_out = opt.out});
+  job.start();
   const bool tty = isatty(STDERR_FILENO) == 1;
   const auto poll = real_time ? std::chrono::milliseconds(200) : std::chrono::milliseconds(10);
-  while (run.running()) {
+  while (job.running()) {
     std::this_thread::sleep_for(poll);
-    if (tty) print_progress(run, run.loop().live_status(), cfg.plant.potentiometer.gain_v_per_rad);
-  }
-  const runtime::LoopExit exit = run.wait();
-  const double wall_s =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
-  if (tty) std::fprintf(stderr, "\r\033[K");
-
-  if (exit == runtime::LoopExit::kFault || exit == runtime::LoopExit::kInternalError) {
-    return report_fault(run, cfg, opt.json);
-  }
-  if (!run.complete()) {
-    spdlog::error(
-        "identification stopped ({}) after {} of {} samples; outputs at 0 V, no model "
-        "written",
-        to_string(exit), run.recording().size(), run.plan().length());
-    return kExitInternal;
-  }
-  spdlog::info("played {} samples in {:.3f} s wall ({:.0f}x real time)", run.plan().length(),
-               wall_s, run.plan().duration_s() / wall_s);
-
-  identification::Identification id;
-  try {
-    id = estimate_run(run);
-  } catch (const identification::EstimationError& e) {
-    spdlog::error("estimation: {}; no model written", e.what());
-    return kExitInternal;
-  }
-  config::write_model_file(opt.out, id.models, model_metadata(cfg, cfg.daq.backend, id.report));
-
-  if (opt.json) {
-    JsonWriter j;
-    j.begin_object().key("identify").begin_object();
-    j.key("backend").value(cfg.daq.backend);
-    j.key("exit").value(to_string(exit));
-    j.key("model").value(opt.out);
-    j.key("ts_s").value(id.report.ts_s);
-    j.key("model_length").value(id.report.model_length);
-    j.key("samples").value(static_cast<long long>(id.report.samples));
-    j.key("duration_s").value(run.plan().duration_s());
-    j.key("wall_s").value(wall_s);
-    j.key("pairs").begin_object();
-    for (int cv = 0; cv < 2; ++cv) {
-      for (int mv = 0; mv < 2; ++mv) {
-        j.key(config::model_pair_key(cv, mv));
-        write_pair_json(j,
-                        id.report.pair[static_cast<std::size_t>(cv)][static_cast<std::size_t>(mv)]);
-      }
+    if (tty) {
+      const runtime::LiveStatus s = job.run().loop().live_status();
+      Progress p = progress_of(s, cfg.plant.potentiometer.gain_v_per_rad);
+      p.identify = true;
+      p.duration_s = job.run().plan().duration_s();
+      p.plan_step = describe_sample(job.run().plan(), static_cast<std::int64_t>(s.sample));
+      std::fputs(format_progress(p).c_str(), stderr);
     }
-    j.end_object();
-    j.key("noise_v").begin_object();
-    j.key("theta").value(id.report.noise_v[0]).key("vibration").value(id.report.noise_v[1]);
-    j.end_object();
-    j.end_object().end_object();
-    std::cout << j.str() << "\n";
-  } else {
-    std::printf("flexctl identify: %s on %s, model written to %s\n", cfg.rig_name.c_str(),
-                cfg.daq.backend.c_str(), opt.out.c_str());
-    std::fputs(format_identification(id, cfg).c_str(), stdout);
   }
-  if (!opt.plot_dir.empty() && !plot(opt, cfg, plant, id.models, sim)) return kExitInternal;
-  return kExitOk;
+  if (tty) std::fputs(clear_progress(), stderr);
+  const IdentifyReport& r = job.finish();
+  const int code = print_identify(r, opt.json);
+  if (r.model_written && !opt.plot_dir.empty() && r.id &&
+      !plot(opt, cfg, plant, r.id->models, sim)) {
+    return kExitInternal;
+  }
+  return code;
+}
+
+}  // namespace
+
+int cmd_identify(const config::Config& cfg, const IdentifyOptions& opt) {
+  const std::string socket = socket_path_from(opt.socket, "");
+  if (!socket.empty()) return identify_on_service(socket, opt);
+  return identify_locally(cfg, opt);
 }
 
 }  // namespace flexctl::app

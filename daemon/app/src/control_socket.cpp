@@ -28,14 +28,16 @@ ControlSocket::ControlSocket(std::filesystem::path path, SocketLimits limits)
   sockaddr_un addr{};
   addr.sun_family = AF_UNIX;
   if (p.empty() || p.size() >= sizeof(addr.sun_path)) {
-    throw std::runtime_error("socket path '" + p + "' is empty or longer than " +
-                             std::to_string(sizeof(addr.sun_path) - 1) + " bytes");
+    throw std::invalid_argument("socket path '" + p + "' is empty or longer than " +
+                                std::to_string(sizeof(addr.sun_path) - 1) + " bytes");
   }
   std::memcpy(addr.sun_path, p.c_str(), p.size() + 1);
   struct stat st {};
   if (::lstat(p.c_str(), &st) == 0) {
     // The caller holds the service lock, so a socket left here belongs to a dead server.
-    if (!S_ISSOCK(st.st_mode)) throw std::runtime_error(p + " exists and is not a socket");
+    if (!S_ISSOCK(st.st_mode)) {
+      throw std::invalid_argument("socket path " + p + " exists and is not a socket");
+    }
     ::unlink(p.c_str());
   }
   listen_fd_ = ::socket(AF_UNIX, SOCK_STREAM | SOCK_NONBLOCK | SOCK_CLOEXEC, 0);
@@ -47,6 +49,9 @@ ControlSocket::ControlSocket(std::filesystem::path path, SocketLimits limits)
   ::umask(old_mask);
   if (rc != 0) {
     ::close(listen_fd_);
+    if (bind_err == EACCES || bind_err == ENOENT || bind_err == EROFS || bind_err == ENOTDIR) {
+      throw std::invalid_argument("cannot create the socket " + p + ": " + errno_text(bind_err));
+    }
     throw std::runtime_error("bind " + p + ": " + errno_text(bind_err));
   }
   struct stat dir {};
@@ -78,18 +83,22 @@ void ControlSocket::drop(std::size_t i) noexcept {
   clients_.erase(clients_.begin() + static_cast<std::ptrdiff_t>(i));
 }
 
+void ControlSocket::evict_one() {
+  std::size_t oldest = 0;
+  for (std::size_t i = 1; i < clients_.size(); ++i) {
+    if (clients_[i].last_request < clients_[oldest].last_request) oldest = i;
+  }
+  spdlog::debug("control socket full ({} clients): evicting the longest idle one", clients_.size());
+  drop(oldest);
+}
+
 void ControlSocket::accept_clients() {
   for (;;) {
     const int fd = ::accept4(listen_fd_, nullptr, nullptr, SOCK_NONBLOCK | SOCK_CLOEXEC);
     if (fd < 0) return;  // EAGAIN, or a client that vanished before we took it
-    if (clients_.size() >= limits_.max_clients) {
-      const std::string msg =
-          "error too many clients (max " + std::to_string(limits_.max_clients) + ")\n";
-      (void)::send(fd, msg.data(), msg.size(), MSG_DONTWAIT | MSG_NOSIGNAL);
-      ::close(fd);
-      continue;
-    }
-    clients_.push_back(Client{fd, {}, {}, false, Clock::now()});
+    if (clients_.size() >= limits_.max_clients) evict_one();
+    const Clock::time_point now = Clock::now();
+    clients_.push_back(Client{fd, {}, {}, false, now, now});
   }
 }
 
@@ -98,7 +107,8 @@ bool ControlSocket::read_client(Client& cl, const LineHandler& handler) {
   const ssize_t n = ::recv(cl.fd, buf, sizeof buf, MSG_DONTWAIT);
   if (n == 0) return false;
   if (n < 0) return errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR;
-  cl.last_rx = Clock::now();
+  const Clock::time_point now = Clock::now();
+  if (cl.in.empty() && !cl.discarding) cl.line_start = now;
   cl.in.append(buf, static_cast<std::size_t>(n));
   for (;;) {
     const std::size_t nl = cl.in.find('\n');
@@ -109,12 +119,12 @@ bool ControlSocket::read_client(Client& cl, const LineHandler& handler) {
       }
       cl.in.erase(0, nl + 1);
       cl.discarding = false;
+      cl.line_start = now;
       continue;
     }
     if (nl == std::string::npos) {
       if (cl.in.size() > limits_.max_line_bytes + 1) {  // +1: a trailing '\r' may follow
-        cl.out +=
-            "error request longer than " + std::to_string(limits_.max_line_bytes) + " bytes\n";
+        cl.out += limits_.overlong_answer + '\n';
         cl.in.clear();
         cl.discarding = true;
       }
@@ -122,6 +132,8 @@ bool ControlSocket::read_client(Client& cl, const LineHandler& handler) {
     }
     const std::string line = cl.in.substr(0, nl);
     cl.in.erase(0, nl + 1);
+    cl.line_start = now;  // the rest of the buffer is the next line's start
+    cl.last_request = now;
     cl.out += handler(line);
     cl.out += '\n';
   }
@@ -138,9 +150,8 @@ bool ControlSocket::flush_client(Client& cl) {
 }
 
 bool ControlSocket::timed_out(const Client& cl, Clock::time_point now) const {
-  const auto quiet = now - cl.last_rx;
-  if (!cl.in.empty() || cl.discarding) return quiet > limits_.partial_line_timeout;
-  return quiet > limits_.idle_timeout;
+  if (!cl.in.empty() || cl.discarding) return now - cl.line_start > limits_.line_deadline;
+  return now - cl.last_request > limits_.idle_timeout;
 }
 
 std::vector<bool> ControlSocket::poll_once(std::chrono::milliseconds timeout,

@@ -117,6 +117,11 @@ JsonWriter& JsonWriter::null() {
   out_ += "null";
   return *this;
 }
+JsonWriter& JsonWriter::raw(std::string_view json) {
+  separate();
+  out_ += json;
+  return *this;
+}
 JsonWriter& JsonWriter::value(const std::vector<double>& v) {
   begin_array();
   for (const double x : v) value(x);

@@ -1,6 +1,6 @@
 // flexctl: the command line. Parses, loads the effective configuration and hands over to the
-// subcommand functions of commands.hpp. One of the two places that catch (docs/architecture.md): every
-// error becomes a message and an exit code here.
+// subcommand functions of commands.hpp. One of the two places that catch (docs/architecture.md):
+// every error becomes a message and an exit code here.
 
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "flexctl/app/commands.hpp"
+#include "flexctl/app/service.hpp"
 #include "flexctl/config/config.hpp"
 #include "flexctl/mpc/scheme.hpp"
 #include "flexctl/runtime/rt.hpp"
@@ -148,19 +149,35 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"sim", "comedi"}));
   run->add_option("--duration", run_opt.duration_s, "Seconds to run (default: until stopped)")
       ->check(CLI::Range(0.0, 1e7));
+  run->add_option("--setpoint", run_opt.setpoint_deg,
+                  "Joint-angle setpoint [deg] (default: motion.setpoint_deg)");
   run->add_flag("--json", run_opt.json, "Print one JSON object with the loop statistics");
-  run->add_option("--out", run_opt.out_dir, "Directory for telemetry.csv and the fault report");
+  run->add_option("--out", run_opt.out_dir,
+                  "The run directory (default: ./flexctl-runs/<UTC time>-<scheme>/)");
+  run->add_flag("--overwrite", run_opt.overwrite,
+                "Accept a non-empty --out, replacing the run files in it");
   run->add_flag("--force", run_opt.force,
                 "Arm even if flexctl analyze predicts an unstable closed loop");
   run->add_option("--model", run_opt.model_path,
-                  "Control with the step models of this file (flexctl identify)");
+                  "Control with the step models of this file (flexctl identify); with "
+                  "--socket also 'latest' or a name in the service's models/");
+  run->add_option("--socket", run_opt.socket,
+                  "Run as a job of the flexctl serve listening here (or $FLEXCTL_SOCKET)");
 
   flexctl::app::IdentifyOptions id_opt;
   CLI::App* identify = app.add_subcommand(
       "identify", "Play the step-test plan (identification.*) and write the step-model file");
   identify->add_option("--backend", id_opt.backend, "sim or comedi (default: daq.backend)")
       ->check(CLI::IsMember({"sim", "comedi"}));
-  identify->add_option("--out", id_opt.out, "Model file to write (YAML)")->required();
+  identify->add_option("--out", id_opt.out,
+                       "Also write the model file here (it always goes to the run directory)");
+  identify->add_option("--run-dir", id_opt.run_dir,
+                       "The run directory (default: ./flexctl-runs/<UTC time>-identify/)");
+  identify->add_flag("--overwrite", id_opt.overwrite,
+                     "Accept a non-empty --run-dir, replacing the run files in it");
+  identify->add_option("--socket", id_opt.socket,
+                       "Identify as a job of the flexctl serve listening here (or "
+                       "$FLEXCTL_SOCKET); the model goes to its state directory");
   identify->add_flag("--real-time", id_opt.real_time,
                      "On sim, pace the plan at the loop period (comedi always does)");
   identify->add_option("--plot", id_opt.plot_dir,
@@ -173,10 +190,12 @@ int main(int argc, char** argv) {
   safe->add_option("--backend", safe_backend, "sim or comedi (default: daq.backend)")
       ->check(CLI::IsMember({"sim", "comedi"}));
 
+  bool daq_info_json = false;
   CLI::App* daq_info = app.add_subcommand(
       "daq-info", "Driver, board, subdevices, channels, ranges and calibration of the DAQ");
+  daq_info->add_flag("--json", daq_info_json, "Print one JSON object");
 
-  // Service: serve (the daemon) and its clients status / stop.
+  // Service: serve (the daemon) and its clients status / stop / setpoint.
   flexctl::app::ServeOptions serve_opt;
   CLI::App* serve = app.add_subcommand(
       "serve", "Hold the DAQ and run commands from the control socket (systemd service)");
@@ -184,16 +203,22 @@ int main(int argc, char** argv) {
       ->default_val(serve_opt.socket);
   serve->add_option("--backend", serve_opt.backend, "sim or comedi (default: daq.backend)")
       ->check(CLI::IsMember({"sim", "comedi"}));
-  serve->add_option("--out", serve_opt.out_dir,
-                    "Directory for per-run telemetry (default: $STATE_DIRECTORY/runs)");
+  serve->add_option("--state-dir", serve_opt.state_dir,
+                    "Directory of runs/ and models/ (default: $STATE_DIRECTORY)");
   flexctl::app::ClientOptions client_opt;
+  const std::string socket_help = std::string("Unix socket path (default: $FLEXCTL_SOCKET, else ") +
+                                  flexctl::app::kDefaultSocketPath + ")";
   CLI::App* status = app.add_subcommand("status", "Ask the running flexctl serve for its state");
-  status->add_option("--socket", client_opt.socket, "Unix socket path")
-      ->default_val(client_opt.socket);
+  status->add_option("--socket", client_opt.socket, socket_help);
   status->add_flag("--json", client_opt.json, "Print the JSON status object");
-  CLI::App* stop = app.add_subcommand("stop", "Stop the run of flexctl serve (outputs to 0 V)");
-  stop->add_option("--socket", client_opt.socket, "Unix socket path")
-      ->default_val(client_opt.socket);
+  CLI::App* stop = app.add_subcommand("stop", "Stop the job of flexctl serve (outputs to 0 V)");
+  stop->add_option("--socket", client_opt.socket, socket_help);
+  CLI::App* setpoint = app.add_subcommand(
+      "setpoint", "Change the setpoint of the running scheme at its next sample");
+  setpoint->add_option("deg", client_opt.setpoint_deg, "The new joint-angle setpoint [deg]")
+      ->required();
+  setpoint->add_option("--socket", client_opt.socket, socket_help);
+  setpoint->add_flag("--json", client_opt.json, "Print the JSON answer");
 
   try {
     app.parse(argc, argv);
@@ -209,6 +234,10 @@ int main(int argc, char** argv) {
   }
 
   setup_logging(g.log_level);
+  // With --socket, run and identify are jobs of the service, under its configuration.
+  const bool config_given = !g.preset.empty() || !g.config_file.empty() || !g.overrides.empty();
+  run_opt.config.given = config_given || !run_opt.backend.empty();
+  id_opt.config.given = config_given || !id_opt.backend.empty();
   // --backend is a configuration override like any --set, so it is validated with the rest
   // (e.g. daq.ideal with comedi) and comes last.
   for (const std::string* b :
@@ -227,10 +256,11 @@ int main(int argc, char** argv) {
     if (run->parsed()) return flexctl::app::cmd_run(cfg, run_opt);
     if (identify->parsed()) return flexctl::app::cmd_identify(cfg, id_opt);
     if (safe->parsed()) return flexctl::app::cmd_safe_outputs(cfg);
-    if (daq_info->parsed()) return flexctl::app::cmd_daq_info(cfg);
+    if (daq_info->parsed()) return flexctl::app::cmd_daq_info(cfg, daq_info_json);
     if (serve->parsed()) return flexctl::app::cmd_serve(cfg, serve_opt);
     if (status->parsed()) return flexctl::app::cmd_status(client_opt);
     if (stop->parsed()) return flexctl::app::cmd_stop(client_opt);
+    if (setpoint->parsed()) return flexctl::app::cmd_setpoint(client_opt);
     spdlog::error("no subcommand ran");
     return kExitUsage;
   } catch (const flexctl::config::ConfigError& e) {

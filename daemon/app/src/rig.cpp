@@ -59,6 +59,7 @@ runtime::RunOptions run_options(const config::Config& cfg, const Rig& rig, runti
   ro.telemetry.theta_is_truth = rig.truth != nullptr;
   ro.telemetry.config_summary = "preset " + cfg.preset + ", rig " + cfg.rig_name;
   if (with_setpoint) {
+    ro.setpoint_deg = cfg.motion.setpoint_deg;
     ro.telemetry.config_summary += ", setpoint " + text::num(cfg.motion.setpoint_deg) + " deg";
   }
   return ro;

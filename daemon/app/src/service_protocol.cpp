@@ -1,121 +1,160 @@
 #include "flexctl/app/service_protocol.hpp"
 
 #include <algorithm>
-#include <charconv>
+#include <array>
 #include <cmath>
-#include <cstdint>
-#include <vector>
+
+#include "flexctl/app/json.hpp"
+#include "flexctl/app/json_reader.hpp"
 
 namespace flexctl::app {
 
-namespace {
-
-/// Well-formed UTF-8 (no overlongs, no surrogates, at most U+10FFFF).
-bool valid_utf8(std::string_view s) noexcept {
-  std::size_t i = 0;
-  while (i < s.size()) {
-    const auto c = static_cast<unsigned char>(s[i]);
-    std::size_t n = 0;
-    std::uint32_t cp = 0;
-    if (c < 0x80) {
-      ++i;
-      continue;
-    } else if ((c & 0xE0u) == 0xC0u) {
-      n = 1;
-      cp = c & 0x1Fu;
-    } else if ((c & 0xF0u) == 0xE0u) {
-      n = 2;
-      cp = c & 0x0Fu;
-    } else if ((c & 0xF8u) == 0xF0u) {
-      n = 3;
-      cp = c & 0x07u;
-    } else {
-      return false;
-    }
-    if (i + n >= s.size()) return false;  // truncated sequence
-    for (std::size_t k = 1; k <= n; ++k) {
-      const auto cc = static_cast<unsigned char>(s[i + k]);
-      if ((cc & 0xC0u) != 0x80u) return false;
-      cp = (cp << 6) | (cc & 0x3Fu);
-    }
-    constexpr std::uint32_t kMin[4] = {0, 0x80, 0x800, 0x10000};
-    if (cp < kMin[n] || cp > 0x10FFFF || (cp >= 0xD800 && cp <= 0xDFFF)) return false;
-    i += n + 1;
+std::string_view to_string(ErrorCode c) noexcept {
+  switch (c) {
+    case ErrorCode::kBadRequest:
+      return "bad_request";
+    case ErrorCode::kBusy:
+      return "busy";
+    case ErrorCode::kRefused:
+      return "refused";
+    case ErrorCode::kNotRunning:
+      return "not_running";
+    case ErrorCode::kInternal:
+      return "internal";
   }
-  return true;
+  return "internal";
 }
 
-std::optional<double> parse_number(std::string_view tok) noexcept {
-  double v = 0.0;
-  const char* end = tok.data() + tok.size();
-  const auto r = std::from_chars(tok.data(), end, v);
-  if (r.ec != std::errc() || r.ptr != end || !std::isfinite(v)) return std::nullopt;
-  return v;
+std::string error_answer(const ProtocolError& e) {
+  JsonWriter j;
+  j.begin_object().key("ok").value(false).key("error").begin_object();
+  j.key("code").value(to_string(e.code)).key("message").value(e.message);
+  j.end_object().end_object();
+  return j.str();
+}
+
+namespace {
+
+struct Command {
+  std::string_view name;
+  Request::Kind kind;
+  std::array<std::string_view, 5> members;  // besides "cmd"; unused entries are empty
+};
+
+constexpr std::array<Command, 6> kCommands = {{
+    {"hello", Request::Kind::kHello, {}},
+    {"status", Request::Kind::kStatus, {"text"}},
+    {"run", Request::Kind::kRun, {"scheme", "setpoint_deg", "duration_s", "model", "force"}},
+    {"identify", Request::Kind::kIdentify, {}},
+    {"stop", Request::Kind::kStop, {}},
+    {"setpoint", Request::Kind::kSetpoint, {"deg"}},
+}};
+
+ProtocolError bad(std::string message) { return {ErrorCode::kBadRequest, std::move(message)}; }
+
+/// A member of the wrong type, named with what it must be.
+ProtocolError wrong_type(std::string_view member, std::string_view expected, const JsonValue& v) {
+  return bad(std::string(member) + " must be " + std::string(expected) + ", not " +
+             std::string(to_string(v.type())));
+}
+
+std::string command_list() {
+  std::string s;
+  for (const Command& c : kCommands) {
+    if (!s.empty()) s += ", ";
+    s += c.name;
+  }
+  return s;
 }
 
 }  // namespace
 
-ParseResult parse_request(std::string_view line) {
+std::variant<Request, ProtocolError> parse_request(std::string_view line) {
   if (!line.empty() && line.back() == '\r') line.remove_suffix(1);
   if (line.size() > kMaxRequestBytes) {
-    return "request longer than " + std::to_string(kMaxRequestBytes) + " bytes";
+    return bad("request longer than " + std::to_string(kMaxRequestBytes) + " bytes");
   }
-  if (!valid_utf8(line)) return std::string("request is not valid UTF-8");
-  for (const char ch : line) {
-    const auto c = static_cast<unsigned char>(ch);
-    if ((c < 0x20 && c != '\t') || c == 0x7F) return std::string("request contains control bytes");
+  if (line.find_first_not_of(" \t") == std::string_view::npos) return bad("empty request");
+  auto parsed =
+      parse_json(line, JsonLimits{.max_depth = 2, .max_items = 16, .max_bytes = kMaxRequestBytes});
+  if (auto* err = std::get_if<std::string>(&parsed)) return bad("not JSON: " + *err);
+  const JsonValue& v = std::get<JsonValue>(parsed);
+  if (!v.is_object())
+    return bad("a request is a JSON object, not " + std::string(to_string(v.type())));
+  const JsonValue* cmd = v.find("cmd");
+  if (cmd == nullptr) return bad("the request has no \"cmd\" (" + command_list() + ")");
+  if (!cmd->is_string()) return wrong_type("cmd", "a string", *cmd);
+  const auto it = std::find_if(kCommands.begin(), kCommands.end(),
+                               [&](const Command& c) { return c.name == cmd->as_string(); });
+  if (it == kCommands.end()) {
+    return bad("unknown command \"" + cmd->as_string().substr(0, 32) + "\" (" + command_list() +
+               ")");
   }
-  std::vector<std::string_view> words;
-  std::size_t i = 0;
-  while (i < line.size()) {
-    while (i < line.size() && (line[i] == ' ' || line[i] == '\t')) ++i;
-    const std::size_t start = i;
-    while (i < line.size() && line[i] != ' ' && line[i] != '\t') ++i;
-    if (i > start) words.push_back(line.substr(start, i - start));
+  for (const JsonValue::Member& m : v.members()) {
+    if (m.first == "cmd") continue;
+    if (m.first.empty() ||
+        std::find(it->members.begin(), it->members.end(), m.first) == it->members.end()) {
+      return bad(std::string(it->name) + " has no member \"" + m.first.substr(0, 32) + "\"");
+    }
   }
-  if (words.empty()) return std::string("empty request");
-  const std::string_view cmd = words[0];
   Request req;
-  auto no_args = [&](Request::Kind kind) -> ParseResult {
-    if (words.size() > 1) return std::string(cmd) + " takes no arguments";
-    req.kind = kind;
-    return req;
+  req.kind = it->kind;
+  const auto number =
+      [&](std::string_view name) -> std::variant<std::optional<double>, ProtocolError> {
+    const JsonValue* m = v.find(name);
+    if (m == nullptr) return std::optional<double>();
+    if (!m->is_number()) return wrong_type(name, "a number", *m);
+    return std::optional<double>(m->as_number());
   };
-  if (cmd == "stop") return no_args(Request::Kind::kStop);
-  if (cmd == "identify") return no_args(Request::Kind::kIdentify);
-  if (cmd == "status") {
-    if (words.size() == 2 && words[1] == "text") {
-      req.kind = Request::Kind::kStatus;
-      req.text = true;
-      return req;
-    }
-    return no_args(Request::Kind::kStatus);
-  }
-  if (cmd == "run") {
-    if (words.size() < 2 || words.size() > 4) {
-      return std::string("usage: run <NC|MC|PC|MP|MIMO> [setpoint_deg] [duration_s]");
-    }
-    const std::string_view s = words[1];
-    if (std::find(mpc::kSchemeNames.begin(), mpc::kSchemeNames.end(), s) ==
-        mpc::kSchemeNames.end()) {
-      return "unknown scheme '" + std::string(s) + "' (" + mpc::scheme_name_list() + ")";
-    }
-    req.kind = Request::Kind::kRun;
-    req.scheme = mpc::parse_scheme(s);
-    if (words.size() >= 3) {
-      req.setpoint_deg = parse_number(words[2]);
-      if (!req.setpoint_deg) return "setpoint_deg '" + std::string(words[2]) + "' is not a number";
-    }
-    if (words.size() == 4) {
-      req.duration_s = parse_number(words[3]);
-      if (!req.duration_s || *req.duration_s < 0.0) {
-        return "duration_s '" + std::string(words[3]) + "' is not a number >= 0";
+  switch (req.kind) {
+    case Request::Kind::kHello:
+    case Request::Kind::kIdentify:
+    case Request::Kind::kStop:
+      break;
+    case Request::Kind::kStatus:
+      if (const JsonValue* t = v.find("text")) {
+        if (!t->is_bool()) return wrong_type("text", "true or false", *t);
+        req.text = t->as_bool();
       }
+      break;
+    case Request::Kind::kRun: {
+      const JsonValue* s = v.find("scheme");
+      if (s == nullptr) return bad("run needs a \"scheme\" (" + mpc::scheme_name_list() + ")");
+      if (!s->is_string()) return wrong_type("scheme", "a string", *s);
+      if (std::find(mpc::kSchemeNames.begin(), mpc::kSchemeNames.end(), s->as_string()) ==
+          mpc::kSchemeNames.end()) {
+        return bad("unknown scheme \"" + s->as_string().substr(0, 32) + "\" (" +
+                   mpc::scheme_name_list() + ")");
+      }
+      req.scheme = mpc::parse_scheme(s->as_string());
+      auto sp = number("setpoint_deg");
+      if (auto* e = std::get_if<ProtocolError>(&sp)) return *e;
+      req.setpoint_deg = std::get<std::optional<double>>(sp);
+      auto d = number("duration_s");
+      if (auto* e = std::get_if<ProtocolError>(&d)) return *e;
+      if (const auto& dv = std::get<std::optional<double>>(d)) {
+        if (!(*dv >= 0.0)) return bad("duration_s must be >= 0 (0 = until stopped)");
+        req.duration_s = *dv;
+      }
+      if (const JsonValue* m = v.find("model")) {
+        if (!m->is_string()) return wrong_type("model", "a string", *m);
+        req.model = m->as_string();
+      }
+      if (const JsonValue* f = v.find("force")) {
+        if (!f->is_bool()) return wrong_type("force", "true or false", *f);
+        req.force = f->as_bool();
+      }
+      break;
     }
-    return req;
+    case Request::Kind::kSetpoint: {
+      auto sp = number("deg");
+      if (auto* e = std::get_if<ProtocolError>(&sp)) return *e;
+      req.setpoint_deg = std::get<std::optional<double>>(sp);
+      if (!req.setpoint_deg) return bad("setpoint needs \"deg\", the new setpoint in degrees");
+      break;
+    }
   }
-  std::string shown(cmd.substr(0, 32));
-  return "unknown command '" + shown + "' (run, identify, stop, status)";
+  return req;
 }
 
 }  // namespace flexctl::app

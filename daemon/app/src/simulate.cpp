@@ -52,7 +52,8 @@ SimulationResult simulate(const config::Config& cfg, const hal::BeamModel& plant
                           std::to_string(cfg.sim.substep_ms) + " ms";
     telemetry = std::make_unique<runtime::TelemetryWriter>(telemetry_csv, tp, info);
   }
-  const runtime::CycleOptions options{.truth = &truth, .sink = telemetry.get()};
+  const runtime::CycleOptions options{
+      .truth = &truth, .setpoint_deg = cfg.motion.setpoint_deg, .sink = telemetry.get()};
   runtime::ControlCycle cycle(daq, law, cfg.supervisor, cfg.loop.overrun_burst,
                               runtime::sensor_context(cfg), options);
   cycle.request_arm();

@@ -43,7 +43,14 @@ ControlCycle::ControlCycle(hal::Daq& daq, CycleLaw& law, const config::Superviso
       supervisor_(supervisor, overrun_burst, sensors),
       history_(supervisor.history_cycles),
       options_(options),
-      theta_gain_v_per_rad_(sensors.theta_gain_v_per_rad) {}
+      theta_gain_v_per_rad_(sensors.theta_gain_v_per_rad),
+      setpoint_deg_(options.setpoint_deg) {}
+
+bool ControlCycle::set_setpoint(double theta_sp_deg) noexcept {
+  if (!law_->set_setpoint(mpc::v_theta_of(theta_sp_deg, theta_gain_v_per_rad_))) return false;
+  setpoint_deg_ = theta_sp_deg;
+  return true;
+}
 
 void ControlCycle::note_fault(SupervisorState before, std::uint64_t sample, double t_s) noexcept {
   state_before_ = before;
@@ -58,6 +65,7 @@ const CycleRecord& ControlCycle::step(const CycleInput& in) noexcept {
   r.t_s = in.t_s;
   r.wake_late_us = in.wake_late_us;
   r.overrun = in.overrun;
+  r.setpoint_deg = setpoint_deg_;
   const SupervisorState before = supervisor_.state();
 
   r.read_status = daq_.read(in_);
@@ -133,6 +141,7 @@ void ControlCycle::trip(const FaultInfo& info, std::uint64_t sample, double t_s)
   r = CycleRecord{};
   r.sample = sample;
   r.t_s = t_s;
+  r.setpoint_deg = setpoint_deg_;
   r.y = {CycleRecord::kNaN, CycleRecord::kNaN};
   r.write_status = zero_outputs(daq_, r.u_applied);
   publish(r);

@@ -107,9 +107,11 @@ RtLoop::RtLoop(hal::Daq& daq, CycleLaw& law, const config::LoopParams& loop,
       max_cycles_(options_.cycles > 0 ? options_.cycles
                                       : cycles_for(options_.duration_s, period_s_)),
       telemetry_(open_telemetry(out_dir_, options_, telemetry, period_s_, law)),
-      cycle_(
-          daq, law, supervisor, loop.overrun_burst, options_.sensors,
-          CycleOptions{.truth = options_.truth, .sink = telemetry_.get(), .clock = &rt::now_ns}) {
+      cycle_(daq, law, supervisor, loop.overrun_burst, options_.sensors,
+             CycleOptions{.truth = options_.truth,
+                          .setpoint_deg = options_.setpoint_deg,
+                          .sink = telemetry_.get(),
+                          .clock = &rt::now_ns}) {
   finish_setup();
 }
 
@@ -234,6 +236,7 @@ void RtLoop::publish(const CycleRecord& rec) noexcept {
   s.fault = rec.fault;
   s.controlled = rec.controlled;
   s.law_status = rec.law_status;
+  s.setpoint_deg = rec.setpoint_deg;
   s.overruns = overruns_;
   s.telemetry_dropped = telemetry_ ? telemetry_->stats().dropped : 0;
   s.wake_late_max_us = wake_hist_.count() > 0 ? wake_hist_.max() : 0.0;
@@ -284,6 +287,11 @@ void RtLoop::run_cycles() noexcept {
         last_sample = true;
       }
       if (last_sample) cycle_.request_disarm();
+    }
+    if (const std::uint64_t seq = setpoint_seq_.load(std::memory_order_acquire);
+        seq != setpoint_seen_) {
+      setpoint_seen_ = seq;
+      (void)cycle_.set_setpoint(setpoint_request_.load(std::memory_order_relaxed));
     }
     if (arm_request_.load(std::memory_order_relaxed) &&
         arm_request_.exchange(false, std::memory_order_acq_rel)) {

@@ -24,7 +24,7 @@ namespace {
 
 constexpr std::string_view kHeaderRow =
     "sample,t_s,theta_deg,tip_mm,v_theta_v,v_oc_v,v_m_v,v_p_v,status,v_m_cmd_v,v_p_cmd_v,"
-    "theta_meas_deg,dmc_status,read_io,write_io,fault,overrun,wake_late_us,compute_us";
+    "theta_meas_deg,dmc_status,read_io,write_io,fault,overrun,wake_late_us,compute_us,setpoint_deg";
 
 // Significant digits: 12 keeps k * Ts exact-looking (0.3, not 0.30000000000000004) to well
 // beyond a day at 1 ms; 10 is finer than any 16-bit DAQ or amplifier; 6 resolves 1 ns in us.
@@ -129,6 +129,8 @@ std::size_t format_csv_row(const CycleRecord& rec, bool theta_is_truth,
   o.num(rec.wake_late_us, kLatencyDigits);
   o.ch(',');
   o.num(rec.compute_us, kLatencyDigits);
+  o.ch(',');
+  o.num(rec.setpoint_deg, kValueDigits);
   o.ch('\n');
   if (!o.ok) {
     // Cannot happen with kMaxCsvRowChars (every field is bounded); keep the file parseable.
@@ -181,7 +183,8 @@ struct TelemetryWriter::Impl {
          "(elastic tip deflection w(L), sim only), v_theta_v [V] (potentiometer), v_oc_v [V] "
          "(vibration sensor: PVDF V_oc or strain bridge), v_m_v v_p_v [V] (applied, at the "
          "actuator after the amplifier), v_m_cmd_v v_p_cmd_v [V] (controller command at the "
-         "actuator), theta_meas_deg [deg] (v_theta_v / k_theta), wake_late_us compute_us [us]\n";
+         "actuator), theta_meas_deg [deg] (v_theta_v / k_theta), wake_late_us compute_us [us], "
+         "setpoint_deg [deg] (the setpoint the law followed; nan: none)\n";
     h += theta_is_truth_line();
     h += "# status: supervisor state (safe: outputs 0 V, armed, fault: outputs 0 V); "
          "a missing sample index is a dropped record (counted in the trailer)\n";

@@ -40,20 +40,19 @@ class RunSlotTest : public ::testing::Test {
     std::filesystem::remove_all(dir_);
   }
 
-  /// Builds the slot on `overrides` of lab-rig; `with_out_dir` gives its jobs a directory.
-  RunSlot& make(std::vector<std::string> overrides = {}, bool with_out_dir = true) {
+  /// Builds the slot on `overrides` of lab-rig.
+  RunSlot& make(std::vector<std::string> overrides = {}) {
     config::LoadRequest req;
     req.preset = "lab-rig";
     req.overrides = std::move(overrides);
     cfg_ = config::load(req);
     plant_.emplace(cfg_.plant);
-    models_ = exact_step_models(*plant_, period_s(cfg_), model_length_samples(cfg_));
     rig_.emplace(open_rig(cfg_, *plant_, false));
     SlotOptions o{.mode = runtime::LoopMode::kStepped,
                   .lock_memory = false,
                   .hold_dma_latency = false,
-                  .out_dir = with_out_dir ? dir_ : std::filesystem::path()};
-    slot_.emplace(cfg_, *plant_, models_, *rig_, o);
+                  .state_dir = dir_};
+    slot_.emplace(cfg_, *plant_, *rig_, o);
     return *slot_;
   }
 
@@ -71,7 +70,6 @@ class RunSlotTest : public ::testing::Test {
   std::filesystem::path dir_;
   config::Config cfg_;
   std::optional<hal::BeamModel> plant_;
-  mpc::PlantStepModels models_;
   std::optional<Rig> rig_;
   std::optional<RunSlot> slot_;
 };
@@ -87,7 +85,7 @@ TEST_F(RunSlotTest, StartsIdleAndARunEndsByItsDurationWithASummary) {
   const StartResult r =
       slot.start_run({.scheme = mpc::SchemeKind::kMP, .setpoint_deg = 30.0, .duration_s = 0.5});
   ASSERT_TRUE(r.started) << r.text;
-  EXPECT_TRUE(contains(r.text, "MP setpoint 30 deg duration 0.5 s")) << r.text;
+  EXPECT_TRUE(contains(r.text, "MP setpoint 30 deg duration 0.5 s, model exact")) << r.text;
   ASSERT_TRUE(slot.job().has_value());
   EXPECT_EQ(slot.job()->kind, JobKind::kRun);
   EXPECT_EQ(slot.job()->setpoint_deg, 30.0);
@@ -103,8 +101,16 @@ TEST_F(RunSlotTest, StartsIdleAndARunEndsByItsDurationWithASummary) {
   EXPECT_TRUE(s.fault.empty());
   EXPECT_FALSE(s.model_written);
   EXPECT_EQ(job_name(s.job), "MP");
-  EXPECT_TRUE(std::filesystem::exists(s.telemetry)) << s.telemetry;
-  EXPECT_EQ(s.telemetry.parent_path(), s.job.dir);
+  ASSERT_TRUE(s.run.has_value());
+  EXPECT_EQ(s.run->scheme, "MP");
+  EXPECT_EQ(s.run->exit_code, 0);
+  const std::filesystem::path telemetry = s.run->telemetry;
+  EXPECT_TRUE(std::filesystem::exists(telemetry)) << telemetry;
+  EXPECT_EQ(telemetry.parent_path(), s.job.dir);
+  EXPECT_EQ(s.job.dir.parent_path(), slot.runs_dir());
+  for (const char* f : {"metrics.json", "config.yaml", "run.json"}) {
+    EXPECT_TRUE(std::filesystem::is_regular_file(s.job.dir / f)) << f;
+  }
   ASSERT_TRUE(slot.last().has_value());
   EXPECT_EQ(slot.last()->exit, runtime::LoopExit::kDurationElapsed);
   EXPECT_FALSE(slot.job().has_value());
@@ -172,16 +178,42 @@ TEST_F(RunSlotTest, IdentifyWritesTheModelAndItsSummarySaysWhere) {
   EXPECT_FALSE(s.faulted);
   EXPECT_TRUE(s.model_written) << s.fault;
   EXPECT_EQ(job_name(s.job), "identify");
-  EXPECT_EQ(s.job.model_path, s.job.dir / "model.yaml");
+  EXPECT_EQ(s.job.model_path.parent_path(), slot.models_dir());
   EXPECT_TRUE(std::filesystem::exists(s.job.model_path));
+  EXPECT_TRUE(std::filesystem::exists(s.job.dir / "model.yaml"));
+  ASSERT_TRUE(s.identify.has_value());
+  EXPECT_EQ(s.identify->exit_code, 0);
+  EXPECT_EQ(slot.resolve_model("latest"), s.job.model_path);
   EXPECT_EQ(slot.state(), SlotState::kIdle);
 }
 
-TEST_F(RunSlotTest, IdentifyNeedsAnOutputDirectory) {
-  RunSlot& slot = make({}, false);
-  const StartResult r = slot.start_identify();
+TEST_F(RunSlotTest, LatestNeedsAModelAndASetpointChangeNeedsARunningScheme) {
+  RunSlot& slot = make();
+  const StartResult r = slot.start_run({.scheme = mpc::SchemeKind::kMP, .model = "latest"});
   EXPECT_FALSE(r.started);
-  EXPECT_TRUE(contains(r.text, "output directory")) << r.text;
+  EXPECT_TRUE(contains(r.text, "no model in")) << r.text;
+  EXPECT_FALSE(slot.set_setpoint(10.0).started);
+  ASSERT_TRUE(slot.start_run({.scheme = mpc::SchemeKind::kNC}).started);  // until stopped
+  EXPECT_TRUE(slot.set_setpoint(10.0).started);
+  EXPECT_EQ(slot.job()->setpoint_deg, 10.0);
+  const StartResult far = slot.set_setpoint(170.0);
+  EXPECT_FALSE(far.started);
+  EXPECT_TRUE(contains(far.text, "supervisor.theta_limit_deg")) << far.text;
+  EXPECT_TRUE(slot.request_stop());
+  (void)wait_for_end(slot);
+}
+
+TEST_F(RunSlotTest, OldRunsArePrunedToTheConfiguredCount) {
+  RunSlot& slot = make({"telemetry.keep_runs=2"});
+  for (int k = 0; k < 4; ++k) {
+    ASSERT_TRUE(slot.start_run({.scheme = mpc::SchemeKind::kNC, .duration_s = 0.05}).started);
+    (void)wait_for_end(slot);
+  }
+  std::size_t dirs = 0;
+  for (const auto& e : std::filesystem::directory_iterator(slot.runs_dir()))
+    dirs += e.is_directory();
+  EXPECT_EQ(dirs, 2u);
+  EXPECT_TRUE(std::filesystem::exists(slot.last()->job.dir));  // the newest is kept
 }
 
 TEST_F(RunSlotTest, DestroyingTheSlotStopsItsJobAtZeroVolts) {

@@ -12,6 +12,8 @@
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
+#include <fstream>
+#include <iterator>
 #include <optional>
 #include <stdexcept>
 #include <string>
@@ -19,6 +21,7 @@
 #include <variant>
 
 #include "flexctl/app/client.hpp"
+#include "flexctl/app/json_reader.hpp"
 #include "flexctl/app/service_protocol.hpp"
 #include "flexctl/app/setup.hpp"
 #include "flexctl/config/config.hpp"
@@ -44,70 +47,131 @@ bool contains(const std::string& s, const std::string& part) {
   return s.find(part) != std::string::npos;
 }
 
-const Request& as_request(const ParseResult& r) {
-  if (const auto* e = std::get_if<std::string>(&r)) {
-    throw std::runtime_error("parse refused: " + *e);
+const Request& as_request(const std::variant<Request, ProtocolError>& r) {
+  if (const auto* e = std::get_if<ProtocolError>(&r)) {
+    throw std::runtime_error("refused: " + e->message);
   }
   return std::get<Request>(r);
 }
 
-std::string as_error(const ParseResult& r) {
-  if (const auto* e = std::get_if<std::string>(&r)) return *e;
+std::string as_error(const std::variant<Request, ProtocolError>& r) {
+  if (const auto* e = std::get_if<ProtocolError>(&r)) return e->message;
   return "<accepted>";
 }
+
+/// An answer line parsed; the test fails on one that is not JSON.
+JsonValue json(const std::string& line) {
+  auto v = parse_json(line, JsonLimits{.max_depth = 16, .max_items = 100000, .max_bytes = 1 << 22});
+  if (const auto* e = std::get_if<std::string>(&v)) throw std::runtime_error(*e + ": " + line);
+  return std::get<JsonValue>(v);
+}
+
+/// The member at `path` ("last_run.loop.cycles") of an answer, or nullptr.
+const JsonValue* at(const JsonValue& v, const std::string& path) {
+  const JsonValue* cur = &v;
+  std::size_t start = 0;
+  while (cur != nullptr && start <= path.size()) {
+    const std::size_t dot = path.find('.', start);
+    cur = cur->find(path.substr(start, dot - start));
+    if (dot == std::string::npos) break;
+    start = dot + 1;
+  }
+  return cur;
+}
+
+std::string str_at(const JsonValue& v, const std::string& path) {
+  const JsonValue* m = at(v, path);
+  return m != nullptr && m->is_string() ? m->as_string() : "<missing " + path + ">";
+}
+
+double num_at(const JsonValue& v, const std::string& path) {
+  const JsonValue* m = at(v, path);
+  return m != nullptr && m->is_number() ? m->as_number() : -1.0;
+}
+
+std::string error_code(const std::string& answer) { return str_at(json(answer), "error.code"); }
 
 // --- protocol ---------------------------------------------------------------------------------
 
 TEST(ParseRequest, AcceptsTheCommands) {
-  EXPECT_EQ(as_request(parse_request("status")).kind, Request::Kind::kStatus);
-  EXPECT_FALSE(as_request(parse_request("status")).text);
-  EXPECT_TRUE(as_request(parse_request("status text")).text);
-  EXPECT_EQ(as_request(parse_request("stop\r")).kind, Request::Kind::kStop);
-  EXPECT_EQ(as_request(parse_request("identify")).kind, Request::Kind::kIdentify);
+  EXPECT_EQ(as_request(parse_request(R"({"cmd":"status"})")).kind, Request::Kind::kStatus);
+  EXPECT_FALSE(as_request(parse_request(R"({"cmd":"status"})")).text);
+  EXPECT_TRUE(as_request(parse_request(R"({"cmd":"status","text":true})")).text);
+  EXPECT_EQ(as_request(parse_request("{\"cmd\":\"stop\"}\r")).kind, Request::Kind::kStop);
+  EXPECT_EQ(as_request(parse_request(R"({"cmd":"identify"})")).kind, Request::Kind::kIdentify);
+  EXPECT_EQ(as_request(parse_request(R"({"cmd":"hello"})")).kind, Request::Kind::kHello);
 
-  const Request r = as_request(parse_request("  run\tMIMO  30.5 12 "));
+  const Request r = as_request(parse_request(
+      R"( { "cmd" : "run", "scheme":"MIMO", "setpoint_deg":30.5, "duration_s":12,
+            "model":"latest", "force":true } )"));
   EXPECT_EQ(r.kind, Request::Kind::kRun);
   EXPECT_EQ(r.scheme, mpc::SchemeKind::kMIMO);
   EXPECT_EQ(r.setpoint_deg, 30.5);
   EXPECT_EQ(r.duration_s, 12.0);
+  EXPECT_EQ(r.model, "latest");
+  EXPECT_TRUE(r.force);
 
-  const Request bare = as_request(parse_request("run NC"));
+  const Request bare = as_request(parse_request(R"({"cmd":"run","scheme":"NC"})"));
   EXPECT_EQ(bare.scheme, mpc::SchemeKind::kNC);
   EXPECT_FALSE(bare.setpoint_deg.has_value());
-  EXPECT_FALSE(bare.duration_s.has_value());
-  EXPECT_EQ(as_request(parse_request("run MP -20")).setpoint_deg, -20.0);
+  EXPECT_EQ(bare.duration_s, 0.0);
+  EXPECT_TRUE(bare.model.empty());
+  EXPECT_FALSE(bare.force);
+  const Request sp = as_request(parse_request(R"({"cmd":"setpoint","deg":-20})"));
+  EXPECT_EQ(sp.kind, Request::Kind::kSetpoint);
+  EXPECT_EQ(sp.setpoint_deg, -20.0);
 }
 
-TEST(ParseRequest, RefusesMalformedLines) {
+TEST(ParseRequest, RefusesMalformedRequestsNamingWhatIsWrong) {
   EXPECT_EQ(as_error(parse_request("")), "empty request");
   EXPECT_EQ(as_error(parse_request(" \t ")), "empty request");
-  EXPECT_TRUE(contains(as_error(parse_request("reboot")), "unknown command 'reboot'"));
-  EXPECT_TRUE(contains(as_error(parse_request("STATUS")), "unknown command"));
-  EXPECT_TRUE(contains(as_error(parse_request("run")), "usage: run"));
-  EXPECT_TRUE(contains(as_error(parse_request("run XX")), "unknown scheme 'XX'"));
-  EXPECT_TRUE(contains(as_error(parse_request("run MP 1 2 3")), "usage: run"));
-  EXPECT_TRUE(contains(as_error(parse_request("run MP 45x")), "not a number"));
-  EXPECT_TRUE(contains(as_error(parse_request("run MP nan")), "not a number"));
-  EXPECT_TRUE(contains(as_error(parse_request("run MP inf")), "not a number"));
-  EXPECT_TRUE(contains(as_error(parse_request("run MP 1e999")), "not a number"));
-  EXPECT_TRUE(contains(as_error(parse_request("run MP 45 -1")), ">= 0"));
-  EXPECT_TRUE(contains(as_error(parse_request("stop now")), "takes no arguments"));
-  EXPECT_TRUE(contains(as_error(parse_request("status json")), "takes no arguments"));
+  EXPECT_TRUE(contains(as_error(parse_request("status")), "not JSON"));  // the old word commands
+  EXPECT_TRUE(contains(as_error(parse_request("[1,2]")), "a request is a JSON object"));
+  EXPECT_TRUE(contains(as_error(parse_request(R"({"scheme":"MP"})")), "no \"cmd\""));
+  EXPECT_TRUE(contains(as_error(parse_request(R"({"cmd":7})")), "cmd must be a string"));
+  EXPECT_TRUE(
+      contains(as_error(parse_request(R"({"cmd":"reboot"})")), "unknown command \"reboot\""));
+  EXPECT_TRUE(contains(as_error(parse_request(R"({"cmd":"run"})")), "run needs a \"scheme\""));
+  EXPECT_TRUE(
+      contains(as_error(parse_request(R"({"cmd":"run","scheme":"XX"})")), "unknown scheme \"XX\""));
+  EXPECT_TRUE(
+      contains(as_error(parse_request(R"({"cmd":"run","scheme":"MP","setpoint_deg":"45"})")),
+               "setpoint_deg must be a number, not string"));
+  EXPECT_TRUE(contains(as_error(parse_request(R"({"cmd":"run","scheme":"MP","duration_s":-1})")),
+                       "duration_s must be >= 0"));
+  EXPECT_TRUE(contains(as_error(parse_request(R"({"cmd":"run","scheme":"MP","duration_s":1e999})")),
+                       "number out of range"));
+  EXPECT_TRUE(contains(as_error(parse_request(R"({"cmd":"stop","now":true})")),
+                       "stop has no member \"now\""));
+  EXPECT_TRUE(
+      contains(as_error(parse_request(R"({"cmd":"stop","cmd":"run"})")), "duplicate member"));
+  EXPECT_TRUE(contains(as_error(parse_request(R"({"cmd":"setpoint"})")), "setpoint needs \"deg\""));
+  EXPECT_TRUE(contains(as_error(parse_request(R"({"cmd":"status","text":1})")),
+                       "text must be true or false"));
+  EXPECT_TRUE(contains(as_error(parse_request(R"({"cmd":"status",})")), "not JSON"));
 }
 
 TEST(ParseRequest, RefusesOversizedAndBinaryLines) {
-  const std::string longest = "status" + std::string(kMaxRequestBytes - 6, ' ');
+  const std::string base = R"({"cmd":"status"})";
+  const std::string longest = base + std::string(kMaxRequestBytes - base.size(), ' ');
   EXPECT_EQ(as_request(parse_request(longest)).kind, Request::Kind::kStatus);
-  EXPECT_TRUE(contains(as_error(parse_request(longest + " ")), "longer than 256 bytes"));
-
-  EXPECT_EQ(as_error(parse_request(std::string("sta\0tus", 7))), "request contains control bytes");
-  EXPECT_EQ(as_error(parse_request("status\x1b[2J")), "request contains control bytes");
-  EXPECT_EQ(as_error(parse_request("\xff\xfe")), "request is not valid UTF-8");
-  EXPECT_EQ(as_error(parse_request("st\xc3")), "request is not valid UTF-8");        // truncated
-  EXPECT_EQ(as_error(parse_request("\xc0\xaf")), "request is not valid UTF-8");      // overlong
-  EXPECT_EQ(as_error(parse_request("\xed\xa0\x80")), "request is not valid UTF-8");  // surrogate
+  EXPECT_TRUE(contains(as_error(parse_request(longest + " ")), "longer than 1024 bytes"));
+  EXPECT_TRUE(contains(as_error(parse_request(std::string("{\"cmd\":\"sta\0tus\"}", 17))),
+                       "control character"));
+  EXPECT_TRUE(contains(as_error(parse_request("\xff\xfe")), "not valid UTF-8"));
+  EXPECT_TRUE(contains(as_error(parse_request("{\"cmd\":\"st\xc3\"}")), "not valid UTF-8"));
+  EXPECT_TRUE(contains(as_error(parse_request("{\"cmd\":\"\xed\xa0\x80\"}")), "not valid UTF-8"));
   // Well-formed UTF-8 passes the encoding check and fails as an unknown command.
-  EXPECT_TRUE(contains(as_error(parse_request("\xc3\xa9tat")), "unknown command"));
+  EXPECT_TRUE(contains(as_error(parse_request("{\"cmd\":\"\xc3\xa9tat\"}")), "unknown command"));
+  // Nesting is bounded: a request is a flat object.
+  EXPECT_TRUE(contains(as_error(parse_request(R"({"cmd":"stop","x":[[[]]]})")), "nested deeper"));
+}
+
+TEST(ParseRequest, ErrorAnswersAreObjectsWithACodeAndAMessage) {
+  const JsonValue v = json(error_answer({ErrorCode::kBusy, "a run is \"active\""}));
+  EXPECT_FALSE(at(v, "ok")->as_bool());
+  EXPECT_EQ(str_at(v, "error.code"), "busy");
+  EXPECT_EQ(str_at(v, "error.message"), "a run is \"active\"");
 }
 
 // --- watchdog rule -----------------------------------------------------------------------------
@@ -211,13 +275,13 @@ config::Config sim_config() {
 ServiceOptions test_options(const TempDir& dir) {
   ServiceOptions o;
   o.socket_path = dir.path() / "flexctl.sock";
-  o.out_dir = dir.path() / "runs";
+  o.state_dir = dir.path() / "state";
   o.mode =
       runtime::LoopMode::kRealTime;  // 1 s of MP really takes 1 s, so "running" can be observed
   o.lock_memory = false;
   o.hold_dma_latency = false;
   o.handle_signals = false;
-  o.partial_line_timeout = std::chrono::milliseconds(200);
+  o.socket.line_deadline = std::chrono::milliseconds(200);
   return o;
 }
 
@@ -240,16 +304,6 @@ class RunningServer {
   std::thread thread_;
 };
 
-/// The unsigned number after `"key":` in a JSON text (first occurrence after `from`).
-std::optional<unsigned long long> json_uint(const std::string& json, const std::string& key,
-                                            const std::string& from = {}) {
-  const std::size_t start = from.empty() ? 0 : json.find(from);
-  if (start == std::string::npos) return std::nullopt;
-  const std::size_t k = json.find("\"" + key + "\":", start);
-  if (k == std::string::npos) return std::nullopt;
-  return std::strtoull(json.c_str() + k + key.size() + 3, nullptr, 10);
-}
-
 TEST(Server, RunStatusStopAndRefusedSecondRun) {
   TempDir dir;
   const ServiceOptions opt = test_options(dir);
@@ -261,74 +315,110 @@ TEST(Server, RunStatusStopAndRefusedSecondRun) {
   EXPECT_EQ(st.st_mode & 0777u, 0660u);
 
   Conn c(opt.socket_path);
-  const std::string idle = c.ask("status");
-  EXPECT_TRUE(contains(idle, "\"state\":\"idle\"")) << idle;
-  EXPECT_TRUE(contains(idle, "\"last_fault\":null")) << idle;
-  EXPECT_FALSE(contains(idle, "\"live\"")) << idle;
-  EXPECT_EQ(c.ask("stop"), "ok idle");
+  const JsonValue hello = json(c.ask(R"({"cmd":"hello"})"));
+  EXPECT_EQ(num_at(hello, "protocol"), 1.0);
+  EXPECT_TRUE(contains(str_at(hello, "server"), "flexctl"));
+  const JsonValue idle = json(c.ask(R"({"cmd":"status"})"));
+  EXPECT_EQ(str_at(idle, "state"), "idle");
+  EXPECT_EQ(num_at(idle, "protocol"), 1.0);
+  EXPECT_TRUE(at(idle, "last_fault")->is_null());
+  EXPECT_EQ(at(idle, "job"), nullptr);
+  EXPECT_FALSE(at(json(c.ask(R"({"cmd":"stop"})")), "stopping")->as_bool());
 
-  EXPECT_EQ(c.ask("run MP 30 1"), "ok running MP setpoint 30 deg duration 1 s");
-  const std::string running = c.ask("status");
-  EXPECT_TRUE(contains(running, "\"state\":\"running\"")) << running;
-  EXPECT_TRUE(contains(running, "\"scheme\":\"MP\"")) << running;
-  EXPECT_TRUE(contains(running, "\"setpoint_deg\":30")) << running;
-  EXPECT_TRUE(contains(running, "\"live\":{")) << running;
-  EXPECT_TRUE(contains(c.ask("status text"), "ok running (sim): MP to 30 deg"));
+  const JsonValue started =
+      json(c.ask(R"({"cmd":"run","scheme":"MP","setpoint_deg":30,"duration_s":1})"));
+  ASSERT_TRUE(at(started, "ok")->as_bool()) << c.ask(R"({"cmd":"status"})");
+  EXPECT_EQ(str_at(started, "state"), "running");
+  EXPECT_EQ(str_at(started, "job.scheme"), "MP");
+  EXPECT_EQ(num_at(started, "job.setpoint_deg"), 30.0);
+  EXPECT_EQ(str_at(started, "job.model"), "exact");
+  const std::string run_dir = str_at(started, "job.run_dir");
+  EXPECT_TRUE(std::filesystem::is_directory(run_dir)) << run_dir;
+  EXPECT_EQ(std::filesystem::path(run_dir).parent_path(), opt.state_dir / "runs");
+  const JsonValue running = json(c.ask(R"({"cmd":"status","text":true})"));
+  EXPECT_EQ(str_at(running, "state"), "running");
+  EXPECT_EQ(str_at(running, "job.scheme"), "MP");
+  EXPECT_NE(at(running, "job.progress.elapsed_s"), nullptr);
+  EXPECT_NE(at(running, "job.progress.remaining_s"), nullptr);
+  EXPECT_TRUE(contains(str_at(running, "text"), "ok running (sim): MP to 30 deg"));
 
   // One run at a time, from this client or another.
-  EXPECT_TRUE(contains(c.ask("run NC"), "error a run is active (MP)"));
+  EXPECT_EQ(error_code(c.ask(R"({"cmd":"run","scheme":"NC"})")), "busy");
   {
     Conn other(opt.socket_path);
-    EXPECT_TRUE(contains(other.ask("run PC 10 1"), "error a run is active (MP)"));
+    const std::string busy = other.ask(R"({"cmd":"run","scheme":"PC"})");
+    EXPECT_EQ(error_code(busy), "busy");
+    EXPECT_TRUE(contains(busy, "a run is active (MP)")) << busy;
   }
   // The loop does advance while running.
-  ASSERT_TRUE(eventually([&] { return json_uint(c.ask("status"), "cycles").value_or(0) >= 3; }));
+  ASSERT_TRUE(eventually(
+      [&] { return num_at(json(c.ask(R"({"cmd":"status"})")), "job.progress.cycles") >= 3; }));
 
-  EXPECT_EQ(c.ask("stop"), "ok stopping");
-  std::string after;
+  EXPECT_TRUE(at(json(c.ask(R"({"cmd":"stop"})")), "stopping")->as_bool());
+  JsonValue after;
   ASSERT_TRUE(eventually([&] {
-    after = c.ask("status");
-    return !contains(after, "\"state\":\"running\"");
+    after = json(c.ask(R"({"cmd":"status","text":true})"));
+    return str_at(after, "state") == "idle";
   }));
-  EXPECT_TRUE(contains(after, "\"state\":\"idle\"")) << after;
-  EXPECT_TRUE(contains(after, "\"last_run\":{\"scheme\":\"MP\",\"setpoint_deg\":30")) << after;
-  EXPECT_TRUE(contains(after, "\"exit\":\"stop_requested\"")) << after;
-  EXPECT_GE(json_uint(after, "cycles", "\"last_run\"").value_or(0), 3u) << after;
-  EXPECT_TRUE(contains(after, "telemetry.csv")) << after;
-  EXPECT_TRUE(contains(c.ask("status text"), "last run MP:"));
+  EXPECT_EQ(str_at(after, "last_run.scheme"), "MP");
+  EXPECT_EQ(num_at(after, "last_run.setpoint_deg"), 30.0);
+  EXPECT_EQ(str_at(after, "last_run.exit"), "stop_requested");
+  EXPECT_GE(num_at(after, "last_run.loop.cycles"), 3.0);
+  EXPECT_TRUE(contains(str_at(after, "last_run.report.telemetry"), "telemetry.csv"));
+  EXPECT_EQ(str_at(after, "last_run.report.run_dir"), run_dir);
+  EXPECT_TRUE(contains(str_at(after, "text"), "last run MP:"));
 
-  // identify is a run like the others: started, refused while active, stopped.
-  EXPECT_TRUE(contains(c.ask("identify"), "ok identifying")) << "identify";
-  EXPECT_TRUE(contains(c.ask("run NC"), "error a run is active (identify)"));
-  EXPECT_EQ(c.ask("stop"), "ok stopping");
-  ASSERT_TRUE(eventually([&] { return contains(c.ask("status"), "\"state\":\"idle\""); }));
-  EXPECT_FALSE(contains(c.ask("status"), "\"model\":"));  // stopped: no model
+  // identify is a job like the others: started, refused while active, stopped.
+  const JsonValue id = json(c.ask(R"({"cmd":"identify"})"));
+  ASSERT_TRUE(at(id, "ok")->as_bool());
+  EXPECT_EQ(str_at(id, "job.kind"), "identify");
+  EXPECT_EQ(error_code(c.ask(R"({"cmd":"run","scheme":"NC"})")), "busy");
+  EXPECT_EQ(error_code(c.ask(R"({"cmd":"setpoint","deg":10})")), "refused");
+  EXPECT_TRUE(at(json(c.ask(R"({"cmd":"stop"})")), "stopping")->as_bool());
+  ASSERT_TRUE(
+      eventually([&] { return str_at(json(c.ask(R"({"cmd":"status"})")), "state") == "idle"; }));
+  EXPECT_FALSE(at(json(c.ask(R"({"cmd":"status"})")), "last_run.model_written")->as_bool());
+  EXPECT_EQ(error_code(c.ask(R"({"cmd":"setpoint","deg":10})")), "not_running");
 }
 
-TEST(Server, IdentifyWritesAModelFileIntoTheRunDirectory) {
+TEST(Server, IdentifyWritesAModelIntoTheStateDirectoryAndRunUsesTheLatest) {
   TempDir dir;
   ServiceOptions opt = test_options(dir);
   opt.mode = runtime::LoopMode::kStepped;  // the whole plan (~390 s) in a fraction of a second
   RunningServer server(sim_config(), opt);
   Conn c(opt.socket_path);
-  const std::string started = c.ask("identify");
-  ASSERT_TRUE(contains(started, "ok identifying")) << started;
-  std::string after;
+  EXPECT_EQ(error_code(c.ask(R"({"cmd":"run","scheme":"MP","model":"latest"})")), "refused");
+  const JsonValue started = json(c.ask(R"({"cmd":"identify"})"));
+  ASSERT_TRUE(at(started, "ok")->as_bool());
+  JsonValue after;
   ASSERT_TRUE(eventually([&] {
-    after = c.ask("status");
-    return contains(after, "\"state\":\"idle\"");
+    after = json(c.ask(R"({"cmd":"status"})"));
+    return str_at(after, "state") == "idle" && at(after, "last_run") != nullptr;
   }));
-  EXPECT_TRUE(contains(after, "\"last_run\":{\"scheme\":\"identify\"")) << after;
-  EXPECT_TRUE(contains(after, "\"exit\":\"duration_elapsed\"")) << after;
-  EXPECT_TRUE(contains(after, "\"last_fault\":null")) << after;
-  const std::size_t k = after.find("\"model\":\"");
-  ASSERT_NE(k, std::string::npos) << after;
-  const std::size_t begin = k + 9;
-  const std::string model = after.substr(begin, after.find('"', begin) - begin);
+  EXPECT_EQ(str_at(after, "last_run.scheme"), "identify");
+  EXPECT_EQ(str_at(after, "last_run.exit"), "duration_elapsed");
+  EXPECT_TRUE(at(after, "last_fault")->is_null());
+  EXPECT_TRUE(at(after, "last_run.model_written")->as_bool());
+  const std::string model = str_at(after, "last_run.model_path");
+  EXPECT_EQ(std::filesystem::path(model).parent_path(), opt.state_dir / "models");
   EXPECT_TRUE(std::filesystem::is_regular_file(model)) << model;
+  EXPECT_EQ(str_at(after, "last_run.report.identify.model"), model);
   const config::Config cfg = sim_config();
   const hal::BeamModel plant(cfg.plant);
   EXPECT_NO_THROW((void)step_models_for(cfg, plant, model));
+
+  // `latest` is that model; the run's answer and its run.json say so.
+  const JsonValue run =
+      json(c.ask(R"({"cmd":"run","scheme":"NC","model":"latest","duration_s":0.5})"));
+  ASSERT_TRUE(at(run, "ok")->as_bool()) << str_at(run, "error.message");
+  EXPECT_EQ(str_at(run, "job.model"), model);
+  ASSERT_TRUE(eventually([&] {
+    return num_at(json(c.ask(R"({"cmd":"status"})")), "last_run.id") == num_at(run, "job.id");
+  }));
+  std::ifstream manifest(std::filesystem::path(str_at(run, "job.run_dir")) / "run.json");
+  const std::string m((std::istreambuf_iterator<char>(manifest)), std::istreambuf_iterator<char>());
+  EXPECT_TRUE(contains(m, "\"model\":\"" + model + "\"")) << m;
+  EXPECT_TRUE(contains(m, "fnv1a64:")) << m;
 }
 
 TEST(Server, RunEndsByDurationAndRefusesBadSetpoints) {
@@ -338,23 +428,26 @@ TEST(Server, RunEndsByDurationAndRefusesBadSetpoints) {
   Conn c(opt.socket_path);
 
   // lab-rig: supervisor.theta_limit_deg = 120.
-  EXPECT_TRUE(contains(c.ask("run MP 150 1"), "error |setpoint_deg| 150 must be <"));
-  EXPECT_TRUE(contains(c.ask("status"), "\"state\":\"idle\""));
+  const std::string far = c.ask(R"({"cmd":"run","scheme":"MP","setpoint_deg":150,"duration_s":1})");
+  EXPECT_EQ(error_code(far), "refused");
+  EXPECT_TRUE(contains(far, "|setpoint_deg| 150 must be <")) << far;
+  EXPECT_EQ(str_at(json(c.ask(R"({"cmd":"status"})")), "state"), "idle");
 
-  ASSERT_EQ(c.ask("run NC 10 0.2"), "ok running NC setpoint 10 deg duration 0.2 s");
-  std::string s;
+  const JsonValue ok =
+      json(c.ask(R"({"cmd":"run","scheme":"NC","setpoint_deg":10,"duration_s":0.2})"));
+  ASSERT_TRUE(at(ok, "ok")->as_bool());
+  JsonValue s;
   ASSERT_TRUE(eventually([&] {
-    s = c.ask("status");
-    return !contains(s, "\"state\":\"running\"");
+    s = json(c.ask(R"({"cmd":"status"})"));
+    return at(s, "last_run") != nullptr;
   }));
-  EXPECT_TRUE(contains(s, "\"exit\":\"duration_elapsed\"")) << s;
+  EXPECT_EQ(str_at(s, "last_run.exit"), "duration_elapsed");
   // Ts = 10 ms on lab-rig: 0.2 s is 20 samples.
-  EXPECT_EQ(json_uint(s, "cycles", "\"last_run\"").value_or(0), 20u) << s;
-  bool csv = false;
-  for (const auto& e : std::filesystem::recursive_directory_iterator(opt.out_dir)) {
-    csv = csv || e.path().filename() == "telemetry.csv";
+  EXPECT_EQ(num_at(s, "last_run.loop.cycles"), 20.0);
+  const std::filesystem::path rd = str_at(ok, "job.run_dir");
+  for (const char* f : {"telemetry.csv", "metrics.json", "config.yaml", "run.json"}) {
+    EXPECT_TRUE(std::filesystem::is_regular_file(rd / f)) << f;
   }
-  EXPECT_TRUE(csv);
 }
 
 TEST(Server, GarbageIsAnsweredAndTheServerKeepsServing) {
@@ -363,75 +456,86 @@ TEST(Server, GarbageIsAnsweredAndTheServerKeepsServing) {
   RunningServer server(sim_config(), opt);
   {
     Conn c(opt.socket_path);
-    EXPECT_EQ(c.ask(""), "error empty request");
-    EXPECT_TRUE(contains(c.ask("fly away"), "error unknown command 'fly'"));
-    EXPECT_EQ(c.ask("\xff\xfe\xfd"), "error request is not valid UTF-8");
-    EXPECT_EQ(c.ask(std::string("st\0atus", 7)), "error request contains control bytes");
-    EXPECT_TRUE(contains(c.ask("run MP abc"), "error setpoint_deg 'abc' is not a number"));
+    EXPECT_EQ(error_code(c.ask("")), "bad_request");
+    EXPECT_EQ(error_code(c.ask("fly away")), "bad_request");
+    EXPECT_EQ(error_code(c.ask("\xff\xfe\xfd")), "bad_request");
+    EXPECT_EQ(error_code(c.ask(R"({"cmd":"run","scheme":"MP","setpoint_deg":"abc"})")),
+              "bad_request");
     // Over-long, in pieces: one error as soon as the limit is passed, the rest of the line dropped.
-    c.send(std::string(200, 'x'));
+    c.send(std::string(800, 'x'));
     c.send(std::string(5000, 'y'));
-    EXPECT_EQ(c.line(), "error request longer than 256 bytes");
+    const auto over = c.line();
+    ASSERT_TRUE(over.has_value());
+    EXPECT_EQ(error_code(*over), "bad_request");
+    EXPECT_TRUE(contains(*over, "longer than 1024 bytes")) << *over;
     c.send("zzz\n");
     // Still usable after all of it.
-    EXPECT_TRUE(contains(c.ask("status"), "\"state\":\"idle\""));
+    EXPECT_EQ(str_at(json(c.ask(R"({"cmd":"status"})")), "state"), "idle");
     // Several requests in one write: one answer each, in order.
-    c.send("stop\nstatus text\n");
-    EXPECT_EQ(c.line(), "ok idle");
-    EXPECT_EQ(c.line(), "ok idle (sim)");
+    c.send("{\"cmd\":\"stop\"}\n{\"cmd\":\"status\",\"text\":true}\n");
+    EXPECT_TRUE(contains(*c.line(), "\"stopping\":false"));
+    EXPECT_EQ(str_at(json(*c.line()), "text"), "ok idle (sim)");
   }
   // A client that sends half a line and stalls is dropped; others are served meanwhile.
   Conn stalled(opt.socket_path);
-  stalled.send("sta");
+  stalled.send("{\"cmd\":");
   Conn next(opt.socket_path);
-  EXPECT_TRUE(contains(next.ask("status"), "\"state\":\"idle\""));
+  EXPECT_EQ(str_at(json(next.ask(R"({"cmd":"status"})")), "state"), "idle");
   EXPECT_EQ(stalled.line(), std::nullopt);
-  EXPECT_TRUE(contains(next.ask("status"), "\"state\":\"idle\""));
+  EXPECT_EQ(str_at(json(next.ask(R"({"cmd":"status"})")), "state"), "idle");
 }
 
-TEST(Server, LimitsClientsAndHoldsTheLock) {
+TEST(Server, AFullTableEvictsTheLongestIdleClientAndTheLockHolds) {
   TempDir dir;
   ServiceOptions opt = test_options(dir);
-  opt.max_clients = 2;
+  opt.socket.max_clients = 2;
   RunningServer server(sim_config(), opt);
   Conn a(opt.socket_path);
   Conn b(opt.socket_path);
-  EXPECT_TRUE(contains(a.ask("status"), "idle"));
-  EXPECT_TRUE(contains(b.ask("status"), "idle"));
+  EXPECT_TRUE(contains(a.ask(R"({"cmd":"status"})"), "idle"));
+  EXPECT_TRUE(contains(b.ask(R"({"cmd":"status"})"), "idle"));
+  // b asked last; a has been idle longest, so the newcomer takes a's place.
+  std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  EXPECT_TRUE(contains(b.ask(R"({"cmd":"status"})"), "idle"));
   Conn third(opt.socket_path);
-  EXPECT_EQ(third.line(), "error too many clients (max 2)");
-  EXPECT_EQ(third.line(), std::nullopt);
+  EXPECT_TRUE(contains(third.ask(R"({"cmd":"status"})"), "idle"));
+  EXPECT_EQ(a.line(), std::nullopt);  // evicted
+  EXPECT_TRUE(contains(b.ask(R"({"cmd":"status"})"), "idle"));
 
   ServiceOptions second = opt;
   second.socket_path = dir.path() / "other.sock";
+  second.state_dir = dir.path() / "state2";
   second.lock_path = dir.path() / "flexctl.lock";  // the first server's default lock
   try {
     Server s(sim_config(), second);
     FAIL() << "a second server took the lock";
-  } catch (const std::runtime_error& e) {
+  } catch (const std::invalid_argument& e) {
     EXPECT_TRUE(contains(e.what(), "another flexctl serve holds")) << e.what();
   }
-  EXPECT_TRUE(contains(a.ask("status"), "idle"));
+  EXPECT_TRUE(contains(b.ask(R"({"cmd":"status"})"), "idle"));
 }
 
 TEST(Client, TalksToTheServerAndSaysWhenNoneListens) {
   TempDir dir;
   const ServiceOptions opt = test_options(dir);
-  EXPECT_THROW((void)client_request(opt.socket_path, "status"), NoDaemonError);
+  EXPECT_THROW((void)client_request(opt.socket_path, R"({"cmd":"status"})"), NoDaemonError);
   {
     RunningServer server(sim_config(), opt);
-    EXPECT_TRUE(contains(client_request(opt.socket_path, "status"), "\"state\":\"idle\""));
+    EXPECT_EQ(str_at(service_request(opt.socket_path, R"({"cmd":"status"})"), "state"), "idle");
+    EXPECT_THROW((void)service_request(opt.socket_path, R"({"cmd":"nope"})"), ServiceError);
     const std::string cli = std::string(FLEXCTL_BINARY) + " status --socket " +
                             opt.socket_path.string() + " >/dev/null 2>&1";
     EXPECT_EQ(WEXITSTATUS(std::system(cli.c_str())), 0);
     const std::string stop = std::string(FLEXCTL_BINARY) + " stop --socket " +
                              opt.socket_path.string() + " >/dev/null 2>&1";
     EXPECT_EQ(WEXITSTATUS(std::system(stop.c_str())), 0);
+    EXPECT_TRUE(service_pid(opt.socket_path).has_value());
   }
-  // The server removed its socket on the way out: the CLI exits 2.
+  // The server removed its socket and pid file on the way out: the CLI exits 2.
   const std::string cli = std::string(FLEXCTL_BINARY) + " status --socket " +
                           opt.socket_path.string() + " >/dev/null 2>&1";
   EXPECT_EQ(WEXITSTATUS(std::system(cli.c_str())), 2);
+  EXPECT_FALSE(service_pid(opt.socket_path).has_value());
 }
 
 /// A datagram socket standing in for systemd's NOTIFY_SOCKET.
@@ -490,11 +594,11 @@ TEST(Server, NotifiesReadyAndPingsTheWatchdog) {
     EXPECT_TRUE(notify.wait_for("READY=1"));
     EXPECT_TRUE(notify.wait_for("WATCHDOG=1"));  // idle
     Conn c(opt.socket_path);
-    ASSERT_TRUE(contains(c.ask("run MP 20 0"), "ok running"));
+    ASSERT_TRUE(contains(c.ask(R"({"cmd":"run","scheme":"MP","setpoint_deg":20})"), "\"ok\":true"));
     EXPECT_TRUE(notify.wait_for("STATUS=running MP"));
     notify.drain();
     EXPECT_TRUE(notify.wait_for("WATCHDOG=1"));  // running, heartbeat advancing
-    EXPECT_EQ(c.ask("stop"), "ok stopping");
+    EXPECT_TRUE(contains(c.ask(R"({"cmd":"stop"})"), "\"stopping\":true"));
     EXPECT_TRUE(notify.wait_for("STATUS=idle, last run MP stop_requested"));
   }
   EXPECT_TRUE(notify.wait_for("STOPPING=1"));

@@ -23,11 +23,11 @@ enum class RealtimePolicy : std::uint8_t {
 
 /// Real-time loop settings (`loop.*`).
 struct LoopParams {
-  double period_ms = 10.0;             ///< Ts [ms]
+  double period_ms = 10.0;  ///< Ts [ms]
   RealtimePolicy realtime = RealtimePolicy::kBestEffort;
-  int priority = 80;                   ///< SCHED_FIFO priority (1..99)
-  int cpu = -1;                        ///< CPU to pin the RT thread to; -1 = no affinity
-  int overrun_burst = 5;               ///< consecutive overruns that trip a fault
+  int priority = 80;      ///< SCHED_FIFO priority (1..99)
+  int cpu = -1;           ///< CPU to pin the RT thread to; -1 = no affinity
+  int overrun_burst = 5;  ///< consecutive overruns that trip a fault
 };
 
 /// Motion task (`motion.*`).
@@ -47,18 +47,23 @@ struct SupervisorParams {
 /// Telemetry (`telemetry.*`).
 struct TelemetryParams {
   int ring_capacity = 65536;  ///< records the SPSC ring holds before it drops (and counts)
+  /// The service keeps at most this many run directories under its state directory's runs/,
+  /// deleting the oldest (logged); 0 = no limit.
+  int keep_runs = 200;
+  /// ... and at most this many bytes of them [bytes]; 0 = no limit.
+  std::uint64_t keep_bytes = 20'000'000'000ULL;
 };
 
 /// Open-loop identification plan (`identification.*`).
 struct IdentificationParams {
-  double motor_amplitude_v = 2.0;   ///< v_m pulse amplitude at the actuator [V]
-  double pzt_amplitude_v = 100.0;   ///< v_p step amplitude at the actuator [V]
-  double motor_pulse_s = 0.5;       ///< v_m pulse width [s]
-  double hold_s = 30.0;             ///< hold after each step [s]
-  double rest_s = 5.0;              ///< rest before each step [s]
-  int repeats = 3;                  ///< repeats per MV
-  double travel_limit_deg = 60.0;   ///< |theta| beyond this aborts the plan [deg]
-  bool prbs = false;                ///< PRBS excitation instead of pulses
+  double motor_amplitude_v = 2.0;  ///< v_m pulse amplitude at the actuator [V]
+  double pzt_amplitude_v = 100.0;  ///< v_p step amplitude at the actuator [V]
+  double motor_pulse_s = 0.5;      ///< v_m pulse width [s]
+  double hold_s = 30.0;            ///< hold after each step [s]
+  double rest_s = 5.0;             ///< rest before each step [s]
+  int repeats = 3;                 ///< repeats per MV
+  double travel_limit_deg = 60.0;  ///< |theta| beyond this aborts the plan [deg]
+  bool prbs = false;               ///< PRBS excitation instead of pulses
 };
 
 /// The effective configuration.

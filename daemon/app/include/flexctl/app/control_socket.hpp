@@ -7,6 +7,7 @@
 /// complete line. Not real-time code.
 
 #include <poll.h>
+#include <sys/un.h>
 
 #include <chrono>
 #include <cstddef>
@@ -19,16 +20,24 @@
 
 namespace flexctl::app {
 
+/// The longest Unix socket path plus its NUL [bytes] (sockaddr_un::sun_path).
+inline constexpr std::size_t kMaxSocketPathBytes = sizeof(sockaddr_un::sun_path);
+
 /// The limits of the control socket.
 struct SocketLimits {
-  std::size_t max_clients = 4;       ///< connections served at once; more get an error and close
-  std::size_t max_line_bytes = 256;  ///< longest request line, the newline excluded [bytes]
+  /// Connections held at once. A newcomer to a full table evicts the client that has held its
+  /// place longest without a request, so no set of idle or slow clients can lock others out.
+  std::size_t max_clients = 8;
+  std::size_t max_line_bytes = 1024;  ///< longest request line, the newline excluded [bytes]
   /// Answers a client has not read, at most [bytes]; past it the client is dropped.
-  std::size_t max_pending_output = 64 * 1024;
-  /// A client with a partial line that sends nothing for this long is dropped.
-  std::chrono::milliseconds partial_line_timeout{2000};
-  /// A client that sends nothing at all for this long is dropped (frees its place).
-  std::chrono::milliseconds idle_timeout{60000};
+  std::size_t max_pending_output = 256 * 1024;
+  /// A line must arrive whole within this time of its first byte, else the client is dropped
+  /// (a byte a second keeps no place).
+  std::chrono::milliseconds line_deadline{1000};
+  /// A client that sends no request for this long is dropped (frees its place).
+  std::chrono::milliseconds idle_timeout{10000};
+  /// The answer to a line longer than max_line_bytes (the protocol's error object).
+  std::string overlong_answer = "error: request too long";
 };
 
 /// Answers one complete request line (without its newline) with one answer line (without its
@@ -42,8 +51,9 @@ using LineHandler = std::function<std::string(std::string_view line)>;
 /// destructor closes every connection and removes the socket file.
 class ControlSocket {
  public:
-  /// @throws std::runtime_error naming the path when it is empty, too long for a Unix socket,
-  /// exists and is not a socket, or cannot be bound.
+  /// @throws std::invalid_argument naming the path when it is empty, too long for a Unix
+  /// socket, exists and is not a socket, or cannot be bound for want of permission or a
+  /// directory (a usage error); std::runtime_error for the rest.
   ControlSocket(std::filesystem::path path, SocketLimits limits);
   ~ControlSocket();
   ControlSocket(const ControlSocket&) = delete;
@@ -68,11 +78,14 @@ class ControlSocket {
     int fd = -1;
     std::string in;
     std::string out;
-    bool discarding = false;  // inside an over-long line: drop bytes until its newline
-    Clock::time_point last_rx;
+    bool discarding = false;         // inside an over-long line: drop bytes until its newline
+    Clock::time_point line_start;    // first byte of the line now being received
+    Clock::time_point last_request;  // connection, or the last complete line
   };
 
   void accept_clients();
+  /// Drops the client that has gone longest without a complete request (the newcomer's place).
+  void evict_one();
   /// Reads what the client sent and answers every complete line. False: drop the client.
   bool read_client(Client& cl, const LineHandler& handler);
   /// Sends what is pending without blocking. False: drop the client.

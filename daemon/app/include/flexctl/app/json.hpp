@@ -27,6 +27,8 @@ class JsonWriter {
   JsonWriter& value(std::string_view v);
   JsonWriter& value(const char* v) { return value(std::string_view(v)); }
   JsonWriter& null();
+  /// A value that is already JSON text (another writer's str()), written as it is.
+  JsonWriter& raw(std::string_view json);
   /// An array of numbers.
   JsonWriter& value(const std::vector<double>& v);
 

@@ -14,6 +14,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "flexctl/app/control_socket.hpp"
 #include "flexctl/config/config.hpp"
 #include "flexctl/runtime/loop.hpp"
 
@@ -42,27 +43,28 @@ struct ServiceOptions {
   std::filesystem::path socket_path = kDefaultSocketPath;
   /// Lock file taken with flock(LOCK_EX|LOCK_NB); empty = `flexctl.lock` beside the socket.
   std::filesystem::path lock_path;
-  /// Each run writes `<out_dir>/<time>-<n>-<scheme>/telemetry.csv`; empty = no telemetry.
-  std::filesystem::path out_dir;
+  /// The service's pid, for `flexctl stop` when the socket cannot be used (SIGUSR1 stops the
+  /// running job); empty = `flexctl.pid` beside the socket.
+  std::filesystem::path pid_path;
+  /// runs/ (one directory per job) and models/ (identified models) live here.
+  std::filesystem::path state_dir;
   runtime::LoopMode mode = runtime::LoopMode::kRealTime;
   bool lock_memory = true;       ///< runtime::RunOptions::lock_memory of every run
   bool hold_dma_latency = true;  ///< runtime::RunOptions::hold_dma_latency of every run
-  /// Block SIGINT/SIGTERM and end on them (the caller must not have started other threads yet).
+  /// Block SIGINT/SIGTERM/SIGUSR1 and act on them (the caller must not have started other
+  /// threads yet).
   bool handle_signals = true;
-  std::size_t max_clients = 4;  ///< connections served at once; more get `error` and are closed
-  /// A client with a partial line that sends nothing for this long is dropped.
-  std::chrono::milliseconds partial_line_timeout{2000};
-  /// A client that sends nothing at all for this long is dropped (frees its slot).
-  std::chrono::milliseconds idle_timeout{60000};
+  SocketLimits socket;  ///< the control socket's client table, line and idle limits
 };
 
-/// The server. Construction takes the lock, opens the DAQ (0 V on every output) and listens;
-/// `serve()` then runs until SIGINT/SIGTERM or `shutdown()`.
+/// The server. Construction takes the lock, opens the DAQ (0 V on every output), writes the pid
+/// file and listens; `serve()` then runs until SIGINT/SIGTERM or `shutdown()`. SIGUSR1 stops the
+/// running job (the fallback of `flexctl stop`).
 class Server {
  public:
-  /// @throws std::runtime_error naming the path when the lock is held by another process, the
-  /// socket cannot be created, or the DAQ cannot be opened; std::invalid_argument for a bad
-  /// configuration.
+  /// @throws std::invalid_argument (exit 2) naming the path or the setting: another serve holds
+  /// the lock, a socket path that is too long or not a socket, a state directory that cannot be
+  /// created, a DAQ that does not fit the configuration; std::runtime_error for the rest.
   Server(const config::Config& cfg, ServiceOptions options);
   /// Stops a running loop (outputs at 0 V), closes every connection, removes the socket.
   ~Server();

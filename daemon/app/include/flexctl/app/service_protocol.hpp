@@ -1,20 +1,10 @@
 #pragma once
 
 /// @file
-/// The control socket's request language, parsed without the socket.
-///
-/// One request per line (`\n`, at most kMaxRequestBytes bytes before it, printable
-/// ASCII words separated by blanks), one answer line per request:
-///   `run <NC|MC|PC|MP|MIMO> [setpoint_deg] [duration_s]` -> `ok running <scheme> ...`
-///   `identify`                                             -> `ok identifying ...` (the plan of
-///                                                             `identification.*`; the model file
-///                                                             goes to the run's directory)
-///   `stop`                                                 -> `ok stopping` | `ok idle`
-///   `status`                                               -> one JSON object
-///   `status text`                                          -> `ok <state> ...` (for people)
-/// Anything else (unknown command, bad argument, over-long line, non-UTF-8 or control bytes)
-/// gets `error <reason>` and the connection stays usable. Not real-time code: everything here
-/// runs on the service thread, never on the loop thread.
+/// The control socket's protocol, version kProtocolVersion: one JSON object per line in each
+/// direction (docs/protocol.md). This file parses requests and writes the error answer; the
+/// service writes the other answers. Not real-time code: everything here runs on the service
+/// thread or in a client, never on the loop thread.
 
 #include <cstddef>
 #include <cstdint>
@@ -27,25 +17,51 @@
 
 namespace flexctl::app {
 
+/// The protocol version every answer to `hello` and `status` carries.
+inline constexpr int kProtocolVersion = 1;
+
 /// Longest request line [bytes], the newline excluded.
-inline constexpr std::size_t kMaxRequestBytes = 256;
+inline constexpr std::size_t kMaxRequestBytes = 1024;
+
+/// What went wrong with a request, as `error.code` in the answer.
+enum class ErrorCode : std::uint8_t {
+  kBadRequest,  ///< not a request of this protocol: syntax, unknown command or member, bad value
+  kBusy,        ///< a job holds the rig; stop it first
+  kRefused,     ///< a valid request the service will not carry out (setpoint rules, an
+                ///< unstable tuning, a model that does not fit the rig, no state directory)
+  kNotRunning,  ///< the request needs a running job (setpoint) and there is none
+  kInternal,    ///< a bug in the service
+};
+
+/// "bad_request", "busy", "refused", "not_running", "internal".
+[[nodiscard]] std::string_view to_string(ErrorCode c) noexcept;
+
+/// A refused request: its code and a message for people.
+struct ProtocolError {
+  ErrorCode code = ErrorCode::kBadRequest;
+  std::string message;
+};
 
 /// One parsed request.
 struct Request {
-  enum class Kind : std::uint8_t { kRun, kIdentify, kStop, kStatus };
+  enum class Kind : std::uint8_t { kHello, kStatus, kRun, kIdentify, kStop, kSetpoint };
   Kind kind = Kind::kStatus;
-  mpc::SchemeKind scheme = mpc::SchemeKind::kMP;  ///< kRun only
-  std::optional<double> setpoint_deg;             ///< kRun: joint-angle setpoint [deg]
-  std::optional<double> duration_s;               ///< kRun: run length [s]; 0 = until stop
-  bool text = false;  ///< kStatus: `status text`, one human-readable `ok ...` line, not JSON
+  mpc::SchemeKind scheme = mpc::SchemeKind::kMP;  ///< kRun
+  /// kRun: joint-angle setpoint [deg] (empty: motion.setpoint_deg); kSetpoint: the new one.
+  std::optional<double> setpoint_deg;
+  double duration_s = 0.0;  ///< kRun: run length [s]; 0 = until stopped
+  std::string model;        ///< kRun: model file, `latest`, or empty for the exact models
+  bool force = false;       ///< kRun: arm a tuning the analysis predicts unstable
+  bool text = false;        ///< kStatus: also a `text` member, one line for people
 };
 
-/// A request, or the reason it was refused (the text after `error `).
-using ParseResult = std::variant<Request, std::string>;
+/// Parses one line without its newline (a trailing `\r` is accepted): a JSON object with a
+/// `cmd` member and the members of that command, nothing else. Checks syntax, types and
+/// formats (finite numbers, duration >= 0); the limits that depend on the configuration are
+/// the service's.
+[[nodiscard]] std::variant<Request, ProtocolError> parse_request(std::string_view line);
 
-/// Parses one line without its newline (a trailing `\r` is accepted). Checks syntax and number
-/// formats only (finite numbers, duration >= 0); limits that depend on the configuration are the
-/// server's. @note Not real-time safe.
-[[nodiscard]] ParseResult parse_request(std::string_view line);
+/// `{"ok":false,"error":{"code":...,"message":...}}`.
+[[nodiscard]] std::string error_answer(const ProtocolError& e);
 
 }  // namespace flexctl::app

@@ -1,8 +1,9 @@
 #pragma once
 
 /// @file
-/// The service's status answers: the JSON object (`status`) and the line for people
-/// (`status text`), both from the run slot's state. Not real-time safe.
+/// The service's answers that describe its state (docs/protocol.md): `status` (the slot's state,
+/// the running job's progress, the last job's summary) and `hello`; and the one line for people
+/// that `flexctl status` prints. Not real-time safe.
 
 #include <string>
 
@@ -11,11 +12,19 @@
 
 namespace flexctl::app {
 
-/// `{"state", "backend", "scheme"/"setpoint_deg"/"duration_s"/"live"{...} while a job runs,
-/// "last_run"{...} once one ended, "last_fault"}`.
-[[nodiscard]] std::string status_json(const RunSlot& slot, const config::Config& cfg);
+/// The `status` answer: `{"ok":true,"protocol":1,"state",...,"job":{...,"progress":{...}},
+/// "last_run":{...},"last_fault"}`; with `text`, also a `text` member (status_line).
+[[nodiscard]] std::string status_answer(const RunSlot& slot, const config::Config& cfg, bool text);
 
 /// `ok <state> (<backend>)[: <job>, t ..., theta ...][; last run ...][; model ...][; fault ...]`.
-[[nodiscard]] std::string status_text(const RunSlot& slot, const config::Config& cfg);
+[[nodiscard]] std::string status_line(const RunSlot& slot, const config::Config& cfg);
+
+/// The `hello` answer: `{"ok":true,"protocol":1,"server":"flexctl <version> (<revision>)",
+/// "backend","state"}`.
+[[nodiscard]] std::string hello_answer(const RunSlot& slot, const config::Config& cfg);
+
+/// A job as answers show it: opens `key: {"id","kind","scheme","setpoint_deg","duration_s",
+/// "run_dir","model"` in the open object of `w` and leaves it open for the caller's members.
+void write_job_json(class JsonWriter& w, std::string_view key, const JobInfo& job);
 
 }  // namespace flexctl::app

@@ -5,6 +5,7 @@
 /// runner and in the real-time loop. Time (sample index, t_s, wake lateness) is an input.
 
 #include <cstdint>
+#include <limits>
 #include <span>
 #include <string_view>
 
@@ -25,8 +26,11 @@ using ClockFn = std::int64_t (*)() noexcept;
 /// Optional collaborators of a ControlCycle, handed in at setup.
 struct CycleOptions {
   const TruthProbe* truth = nullptr;  ///< fills CycleRecord::truth every sample when set
-  RecordSink* sink = nullptr;         ///< receives every record on the loop thread (real-time safe)
-  ClockFn clock = nullptr;            ///< times compute_us when set; NaN otherwise
+  /// The joint-angle setpoint [deg] the law starts with, recorded in every sample; NaN for a
+  /// law that follows none.
+  double setpoint_deg = std::numeric_limits<double>::quiet_NaN();
+  RecordSink* sink = nullptr;  ///< receives every record on the loop thread (real-time safe)
+  ClockFn clock = nullptr;     ///< times compute_us when set; NaN otherwise
 };
 
 /// One sample: `daq.read -> supervisor.check -> (armed: law.update) -> daq.write ->
@@ -58,6 +62,11 @@ class ControlCycle {
   /// so the telemetry ends on the outputs at rest. Arm requests are ignored from then on.
   /// @note Real-time safe; same thread as step().
   void request_disarm() noexcept { disarm_requested_ = true; }
+
+  /// Hands the law a new joint-angle setpoint [deg] from the next sample on, and records it.
+  /// False, and nothing changes, when the law follows no setpoint. The caller checks the value
+  /// against the configuration's rules. @note Real-time safe; same thread as step().
+  bool set_setpoint(double theta_sp_deg) noexcept;
 
   /// Runs one sample and returns its record (valid until the next call).
   /// @note Real-time safe: noexcept, allocation-free (tested).
@@ -98,6 +107,7 @@ class ControlCycle {
   CycleHistory history_;
   CycleOptions options_;
   double theta_gain_v_per_rad_;
+  double setpoint_deg_;
   bool arm_requested_ = false;
   bool disarm_requested_ = false;
   CycleRecord rec_;

@@ -52,6 +52,14 @@ class CycleLaw {
   /// The names of LawOutcome::status, indexed by it, as telemetry and JSON print them. The
   /// storage is static: the span stays valid after the law is gone. @note Real-time safe.
   [[nodiscard]] virtual std::span<const std::string_view> status_names() const noexcept = 0;
+
+  /// A new joint-angle setpoint V_theta,sp [V], from the next update on. Returns false for a
+  /// law that follows no setpoint (the identification plan), which then ignores it.
+  /// @note Real-time safe.
+  virtual bool set_setpoint(double theta_sp_v) noexcept {
+    (void)theta_sp_v;
+    return false;
+  }
 };
 
 }  // namespace flexctl::runtime

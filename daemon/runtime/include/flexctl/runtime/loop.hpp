@@ -26,6 +26,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <filesystem>
+#include <limits>
 #include <memory>
 #include <optional>
 #include <string>
@@ -97,6 +98,7 @@ struct LiveStatus {
   Fault fault = Fault::kNone;
   bool controlled = false;
   std::uint8_t law_status = 0;  ///< CycleRecord::law_status of the last sample
+  double setpoint_deg = 0.0;    ///< CycleRecord::setpoint_deg of the last sample [deg]
   std::uint64_t overruns = 0;
   std::uint64_t telemetry_dropped = 0;
   double wake_late_max_us = 0.0;  ///< worst wake lateness so far [us]
@@ -123,6 +125,9 @@ struct RunOptions {
   /// The plant's truth for the records (the simulated rig's, through the application; nullptr
   /// on hardware). It must outlive the loop. Its presence makes `theta_deg` the true angle.
   const TruthProbe* truth = nullptr;
+  /// The joint-angle setpoint [deg] the law starts with (CycleOptions::setpoint_deg); NaN for a
+  /// law that follows none.
+  double setpoint_deg = std::numeric_limits<double>::quiet_NaN();
   /// Receives every record on the telemetry writer's thread, after its CSV row (the metrics of
   /// the run, for one); needs an output directory. It must outlive wait().
   RecordSink* records = nullptr;
@@ -174,6 +179,15 @@ class RtLoop {
   /// @note Real-time safe, any thread.
   void arm() noexcept { arm_request_.store(true, std::memory_order_release); }
 
+  /// Hands the law a new joint-angle setpoint [deg] at the next sample (ControlCycle::
+  /// set_setpoint on the loop thread); a later request before that sample replaces it. The
+  /// caller checks the value against the configuration's rules. @note Real-time safe, any
+  /// thread: one lock-free store.
+  void request_setpoint(double theta_sp_deg) noexcept {
+    setpoint_request_.store(theta_sp_deg, std::memory_order_relaxed);
+    setpoint_seq_.fetch_add(1, std::memory_order_release);
+  }
+
   /// True from start() until the loop thread has left through its exit path (outputs at 0 V).
   [[nodiscard]] bool running() const noexcept { return running_.load(std::memory_order_acquire); }
   /// Latest snapshot, consistent, without locks. @note Any thread; not the loop thread.
@@ -221,6 +235,9 @@ class RtLoop {
   std::atomic<bool> arm_request_{false};
   std::atomic<bool> running_{false};
   std::atomic<std::uint64_t> heartbeat_{0};
+  std::atomic<double> setpoint_request_{0.0};
+  std::atomic<std::uint64_t> setpoint_seq_{0};
+  std::uint64_t setpoint_seen_ = 0;  // loop thread: the last request handed over
   SeqLock<LiveStatus> live_;
 
   // Owned by the loop thread while it runs; read by others after the join.

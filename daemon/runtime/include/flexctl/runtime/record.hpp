@@ -36,6 +36,7 @@ struct CycleRecord {
   bool controlled = false;      ///< the law ran this sample (ARMED); else law_status is unset
   std::uint8_t law_status = 0;  ///< LawOutcome::status: index into the law's status_names()
   int law_iterations = 0;       ///< LawOutcome::iterations of the sample (when controlled)
+  double setpoint_deg = kNaN;   ///< joint-angle setpoint the law followed [deg]; NaN: none
   SupervisorState state = SupervisorState::kSafe;  ///< state at the end of the sample
   Fault fault = Fault::kNone;                      ///< the latched fault (kNone while none)
 };

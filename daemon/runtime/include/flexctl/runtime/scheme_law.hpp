@@ -27,6 +27,12 @@ class SchemeLaw final : public CycleLaw {
   /// "unconstrained", "constrained", "iteration_limit", "non_finite_input".
   /// @note Real-time safe.
   [[nodiscard]] std::span<const std::string_view> status_names() const noexcept override;
+  /// The scheme's theta setpoint (its PDT leads there from the present measurement).
+  /// @note Real-time safe.
+  bool set_setpoint(double theta_sp_v) noexcept override {
+    scheme_->set_setpoint(theta_sp_v);
+    return true;
+  }
 
   [[nodiscard]] mpc::Scheme& scheme() const noexcept { return *scheme_; }
 

@@ -17,7 +17,7 @@ inline constexpr std::size_t kMaxCsvRowChars = 512;
 
 /// The CSV header row (no newline): `sample,t_s,theta_deg,tip_mm,v_theta_v,v_oc_v,v_m_v,v_p_v,
 /// status,` then `v_m_cmd_v,v_p_cmd_v,theta_meas_deg,dmc_status,read_io,write_io,fault,overrun,
-/// wake_late_us,compute_us`. @note Real-time safe.
+/// wake_late_us,compute_us,setpoint_deg`. @note Real-time safe.
 [[nodiscard]] std::string_view csv_header_row() noexcept;
 
 /// Formats one record as a CSV row with newline into `buf` (at least kMaxCsvRowChars) and
