@@ -67,14 +67,6 @@ if(FLEXCTL_SANITIZE)
   target_link_options(flexctl_warnings INTERFACE -fsanitize=address,undefined)
 endif()
 
-# The git revision goes into telemetry headers and model files.
-execute_process(COMMAND git rev-parse --short=12 HEAD
-  WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}
-  OUTPUT_VARIABLE FLEXCTL_GIT_REVISION OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
-if(NOT FLEXCTL_GIT_REVISION)
-  set(FLEXCTL_GIT_REVISION "unknown")
-endif()
-
 add_subdirectory(mpc)
 add_subdirectory(identification)
 

@@ -1,5 +1,14 @@
 configure_file(src/version.hpp.in ${CMAKE_CURRENT_BINARY_DIR}/generated/flexctl/version.hpp @ONLY)
 
+# The git revision is read at every build (not at configure time), into a file of its own.
+set(flexctl_revision_cpp ${CMAKE_CURRENT_BINARY_DIR}/generated/git_revision.cpp)
+add_custom_target(flexctl_git_revision
+  COMMAND ${CMAKE_COMMAND} -DSRC=${PROJECT_SOURCE_DIR} -DOUT=${flexctl_revision_cpp}
+    -P ${PROJECT_SOURCE_DIR}/cmake/git_revision.cmake
+  BYPRODUCTS ${flexctl_revision_cpp}
+  COMMENT "Reading the git revision"
+  VERBATIM)
+
 add_library(flexctl_runtime
   src/rt.cpp
   src/signals.cpp
@@ -12,7 +21,9 @@ add_library(flexctl_runtime
   src/fault_report.cpp
   src/latency.cpp
   src/loop.cpp
+  ${flexctl_revision_cpp}
 )
+add_dependencies(flexctl_runtime flexctl_git_revision)
 add_library(flexctl::runtime ALIAS flexctl_runtime)
 target_include_directories(flexctl_runtime PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
