@@ -4,7 +4,8 @@
 
 usage: e2e_flexctl.py FLEXCTL FAKE_PRELOAD CALIBRATION_FILE CASE
 
-CASE is one of: metrics, read_eio, write_eio, rail, missing_device, bad_channel, safe_outputs.
+CASE is one of: metrics, read_eio, write_eio, rail, missing_device, bad_channel, safe_outputs,
+held_by_service.
 Exit 0 when the case behaves as specified, 1 (with the reason) when not.
 """
 import csv
@@ -13,6 +14,7 @@ import os
 import subprocess
 import sys
 import tempfile
+import time
 
 LSB_V = 20.0 / 65535.0  # one code of a 16-bit converter on +-10 V
 
@@ -156,6 +158,42 @@ def case_refused(flexctl, preload, cal, tmp, expect, *more):
     return 0
 
 
+def case_held_by_service(flexctl, preload, cal, tmp):
+    """A local comedi run while flexctl serve holds the same device: refused before it touches
+    the DAQ, naming the service and the --socket to use instead."""
+    sock = os.path.join(tmp, "s.sock")
+    state = os.path.join(tmp, "state")
+    os.makedirs(state)
+    env = dict(os.environ)
+    env.update(comedi_env(preload, tmp, FLEXCTL_RUNTIME_DIR=tmp))
+    serve = subprocess.Popen(
+        [flexctl, "serve", "--backend", "comedi", "--socket", sock, "--state-dir", state,
+         "--set", f"daq.calibration_file={cal}", "--set", "loop.realtime=best_effort",
+         "--log-level", "warn"],
+        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        for _ in range(400):
+            if os.path.exists(sock) or serve.poll() is not None:
+                break
+            time.sleep(0.05)
+        if not os.path.exists(sock):
+            return fail(f"serve on the fake board did not start: {serve.stderr.read()}")
+        c = run(flexctl, comedi_args(cal, os.path.join(tmp, "local"), 1),
+                comedi_env(preload, tmp, FLEXCTL_RUNTIME_DIR=tmp))
+        if c.returncode != 2:
+            return fail(f"expected exit 2, got {c.returncode}: {c.stderr}")
+        for word in ("held by flexctl serve", f"--socket {sock}"):
+            if word not in c.stderr:
+                return fail(f"message lacks '{word}': {c.stderr}")
+        if os.path.exists(os.path.join(tmp, "local", "telemetry.csv")):
+            return fail("the refused run wrote telemetry")
+        print(c.stderr.strip())
+        return 0
+    finally:
+        serve.terminate()
+        serve.wait(timeout=60)
+
+
 def main(argv):
     if len(argv) != 5:
         print(__doc__, file=sys.stderr)
@@ -172,6 +210,8 @@ def main(argv):
             return case_fault(flexctl, preload, cal, tmp, FAKECOMEDI_AI="0=10.5")
         if case == "safe_outputs":
             return case_safe_outputs(flexctl, preload, cal, tmp)
+        if case == "held_by_service":
+            return case_held_by_service(flexctl, preload, cal, tmp)
         if case == "missing_device":
             return case_refused(flexctl, preload, cal, tmp, "/dev/comedi7",
                                 "--set", "daq.device=/dev/comedi7")

@@ -101,3 +101,13 @@ flexctl_add_test(daemon_rig_test
   SOURCES app/rig_test.cpp
   LIBS flexctl::app
   LABELS unit)
+
+# The lab-PC workflow through the real binary (issue 16): serve, identify and run with the
+# identified model, setpoint and stop; hostile clients while stop is sent 50 times; a table of
+# user mistakes that must each exit 2.
+foreach(case workflow hostile mistakes)
+  add_test(NAME daemon_service_e2e_${case}
+    COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/app/service_e2e.py
+      $<TARGET_FILE:flexctl> ${case})
+  set_tests_properties(daemon_service_e2e_${case} PROPERTIES LABELS "e2e" TIMEOUT 300)
+endforeach()

@@ -36,7 +36,7 @@ namespace {
 bool plot(const IdentifyOptions& opt, const config::Config& cfg, const hal::BeamModel& plant,
           const mpc::PlantStepModels& identified, bool sim) {
   const std::filesystem::path dir(opt.plot_dir);
-  std::filesystem::create_directories(dir);
+  make_output_dir(dir, "--plot");
   std::vector<std::string> csvs;
   const std::filesystem::path id_csv = dir / "identified.csv";
   write_step_models_csv(id_csv, identified, "flexctl identify: identified step responses");
@@ -116,6 +116,7 @@ int identify_locally(const config::Config& cfg, const IdentifyOptions& opt) {
   if (!opt.out.empty()) check_writable_file(opt.out, "--out");
   if (!opt.plot_dir.empty()) check_writable_dir(opt.plot_dir, "--plot");
   if (!opt.run_dir.empty()) prepare_out_dir(opt.run_dir, opt.overwrite);
+  check_identification(cfg);
   const bool sim = cfg.daq.backend == "sim";
   // Only the simulated rig can run ahead of the clock; hardware is always played in real time.
   const bool real_time = !sim || opt.real_time;

@@ -7,6 +7,7 @@
 #include "flexctl/app/commands.hpp"
 #include "flexctl/app/json.hpp"
 #include "flexctl/app/plots.hpp"
+#include "flexctl/app/run_dir.hpp"
 #include "flexctl/app/setup.hpp"
 #include "flexctl/hal/beam_model.hpp"
 #include "flexctl/hal/model_report.hpp"
@@ -106,7 +107,7 @@ int cmd_model(const config::Config& cfg, const ModelOptions& opt) {
     print_text(cfg, report);
   }
   if (!opt.out_dir.empty()) {
-    std::filesystem::create_directories(opt.out_dir);
+    make_output_dir(opt.out_dir, "--out");
     const std::string csv = (std::filesystem::path(opt.out_dir) / "step_responses.csv").string();
     hal::write_step_responses_csv(csv, model, period_s(cfg), opt.step_duration_s);
     spdlog::info("open-loop step responses written to {}", csv);

@@ -167,7 +167,15 @@ int cmd_stop(const ClientOptions& opt) {
   constexpr auto kPoll = std::chrono::milliseconds(50);
   constexpr int kPolls = 100;
   for (int i = 0; i < kPolls; ++i) {
-    const JsonValue s = service_request(socket, R"({"cmd":"status","text":true})");
+    JsonValue s;
+    try {
+      s = service_request(socket, R"({"cmd":"status","text":true})");
+    } catch (const std::runtime_error&) {
+      // The stop was taken; a status poll that loses its connection (a full client table
+      // evicted it) says nothing about the job, so poll again.
+      std::this_thread::sleep_for(kPoll);
+      continue;
+    }
     const JsonValue* state = s.find("state");
     if (state != nullptr && state->is_string() && state->as_string() != "running" &&
         state->as_string() != "stopping") {

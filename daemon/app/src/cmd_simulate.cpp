@@ -19,6 +19,7 @@
 #include "flexctl/app/commands.hpp"
 #include "flexctl/app/json.hpp"
 #include "flexctl/app/plots.hpp"
+#include "flexctl/app/run_dir.hpp"
 #include "flexctl/app/run_json.hpp"
 #include "flexctl/app/setup.hpp"
 #include "flexctl/app/simulate.hpp"
@@ -227,7 +228,7 @@ int cmd_simulate(const config::Config& cfg, const SimulateOptions& opt) {
     throw std::invalid_argument("--duration " + std::to_string(opt.duration_s) +
                                 " must be in (0, 3600] s");
   }
-  if (!opt.out_dir.empty()) std::filesystem::create_directories(opt.out_dir);
+  if (!opt.out_dir.empty()) make_output_dir(opt.out_dir, "--out");
   // Every scheme allocates and frees the same large blocks (step models, ERA work space, the
   // metrics' tip store); keeping them mapped saves about a third of the run's CPU in page faults.
   runtime::rt::retain_freed_heap();

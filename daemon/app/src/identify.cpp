@@ -144,6 +144,11 @@ runtime::RunOptions with_cycles(runtime::RunOptions o, std::int64_t plan_samples
 
 }  // namespace
 
+void check_identification(const config::Config& cfg) {
+  const identification::StepTestPlan plan = make_plan(cfg);
+  (void)estimate_options(cfg, plan);
+}
+
 IdentificationRun::IdentificationRun(const config::Config& cfg, hal::Daq& daq,
                                      runtime::RunOptions options,
                                      const std::filesystem::path& out_dir)

@@ -129,7 +129,7 @@ const IdentifyReport& IdentifyJob::finish() {
         "no model written",
         to_string(exit), run_->recording().size(), run_->plan().length());
     r.exit_code = kExitOk;
-    j.key("model").null();
+    j.key("model_path").null();
   } else {
     try {
       identification::Identification id = estimate_run(*run_);
@@ -140,7 +140,7 @@ const IdentifyReport& IdentifyJob::finish() {
       }
       r.model_written = true;
       r.model_path = model_path().string();
-      j.key("model").value(r.model_path);
+      j.key("model_path").value(r.model_path);
       j.key("ts_s").value(id.report.ts_s);
       j.key("model_length").value(id.report.model_length);
       j.key("samples").value(static_cast<long long>(id.report.samples));
@@ -170,7 +170,7 @@ const IdentifyReport& IdentifyJob::finish() {
       // that does not respond): the configuration or the wiring, not a bug.
       r.error = std::string("estimation: ") + e.what() + "; no model written";
       r.exit_code = kExitUsage;
-      j.key("model").null();
+      j.key("model_path").null();
       j.key("error").value(r.error);
       manifest_.fault = r.error;
     } catch (const config::ConfigError& e) {
@@ -178,7 +178,7 @@ const IdentifyReport& IdentifyJob::finish() {
       r.error = std::string(e.what()) + "; no model written";
       r.exit_code = kExitUsage;
       r.model_written = false;
-      j.key("model").null();
+      j.key("model_path").null();
       j.key("error").value(r.error);
       manifest_.fault = r.error;
     }

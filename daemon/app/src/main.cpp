@@ -13,6 +13,7 @@
 #include <string>
 #include <vector>
 
+#include "flexctl/app/client.hpp"
 #include "flexctl/app/commands.hpp"
 #include "flexctl/app/service.hpp"
 #include "flexctl/config/config.hpp"
@@ -21,6 +22,34 @@
 #include "flexctl/version.hpp"
 
 namespace {
+
+/// The first word of the command line where a command belongs, when it names none: CLI11 only
+/// says that a command is required. Values of the top-level options are skipped.
+const std::string* unknown_command(const CLI::App& app, int argc, char** argv) {
+  static std::string word;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--preset" || a == "--config" || a == "--set" || a == "--log-level") {
+      ++i;
+      continue;
+    }
+    if (a.empty() || a[0] == '-') continue;
+    for (const CLI::App* sub : app.get_subcommands([](const CLI::App*) { return true; })) {
+      if (sub->get_name() == a) return nullptr;
+    }
+    word = a;
+    return &word;
+  }
+  return nullptr;
+}
+
+std::string command_list(const CLI::App& app) {
+  std::string names;
+  for (const CLI::App* sub : app.get_subcommands([](const CLI::App*) { return true; })) {
+    names += (names.empty() ? "" : ", ") + sub->get_name();
+  }
+  return names;
+}
 
 using flexctl::app::kExitInternal;
 using flexctl::app::kExitOk;
@@ -229,6 +258,11 @@ int main(int argc, char** argv) {
   } catch (const CLI::CallForVersion& e) {
     return app.exit(e);
   } catch (const CLI::ParseError& e) {
+    if (const std::string* word = unknown_command(app, argc, argv)) {
+      std::fprintf(stderr, "flexctl: unknown command '%s'; the commands are: %s\n", word->c_str(),
+                   command_list(app).c_str());
+      return kExitUsage;
+    }
     app.exit(e);
     return kExitUsage;
   }
@@ -262,6 +296,16 @@ int main(int argc, char** argv) {
     if (stop->parsed()) return flexctl::app::cmd_stop(client_opt);
     if (setpoint->parsed()) return flexctl::app::cmd_setpoint(client_opt);
     spdlog::error("no subcommand ran");
+    return kExitUsage;
+  } catch (const flexctl::app::ServiceError& e) {
+    if (e.code() == "internal") {
+      spdlog::error("internal error in the service: {}", e.what());
+      return kExitInternal;
+    }
+    spdlog::error("the service refused: {} ({})", e.what(), e.code());
+    return kExitUsage;
+  } catch (const flexctl::app::NoDaemonError& e) {
+    spdlog::error("{}", e.what());
     return kExitUsage;
   } catch (const flexctl::config::ConfigError& e) {
     spdlog::error("configuration: {}", e.what());

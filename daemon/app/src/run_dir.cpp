@@ -118,11 +118,16 @@ void check_writable_file(const fs::path& file, std::string_view what) {
   }
 }
 
-void prepare_out_dir(const fs::path& dir, bool overwrite) {
-  check_writable_dir(dir, "--out");
+void make_output_dir(const fs::path& dir, std::string_view what) {
+  check_writable_dir(dir, what);
   std::error_code ec;
   fs::create_directories(dir, ec);
-  if (ec) throw std::invalid_argument("--out " + dir.string() + ": " + ec.message());
+  if (ec) throw std::invalid_argument(std::string(what) + " " + dir.string() + ": " + ec.message());
+}
+
+void prepare_out_dir(const fs::path& dir, bool overwrite) {
+  make_output_dir(dir, "--out");
+  std::error_code ec;
   if (fs::is_empty(dir, ec)) return;
   if (!overwrite) {
     throw std::invalid_argument("--out " + dir.string() +

@@ -125,11 +125,12 @@ StartResult RunSlot::start_run(const RunRequest& req) {
   if (req.setpoint_deg) c.motion.setpoint_deg = *req.setpoint_deg;
   const double sp = c.motion.setpoint_deg;
   if (std::string why = setpoint_refusal(c, sp); !why.empty()) return {false, why};
-  JobInfo job{.id = job_counter_ + 1,
-              .kind = JobKind::kRun,
-              .scheme = req.scheme,
-              .setpoint_deg = sp,
-              .duration_s = req.duration_s};
+  JobInfo job;
+  job.id = job_counter_ + 1;
+  job.kind = JobKind::kRun;
+  job.scheme = req.scheme;
+  job.setpoint_deg = sp;
+  job.duration_s = req.duration_s;
   try {
     job.model_path = resolve_model(req.model);
     run_cfg_ = c;
@@ -169,7 +170,9 @@ StartResult RunSlot::start_run(const RunRequest& req) {
 
 StartResult RunSlot::start_identify() {
   if (job_) return {false, "a run is active (" + job_name(*job_) + "); stop it first", true};
-  JobInfo job{.id = job_counter_ + 1, .kind = JobKind::kIdentify};
+  JobInfo job;
+  job.id = job_counter_ + 1;
+  job.kind = JobKind::kIdentify;
   try {
     job.dir = new_run_dir(runs_dir_, "identify");
     const fs::path model = models_dir_ / (job.dir.filename().string() + ".yaml");

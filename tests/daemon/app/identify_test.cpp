@@ -89,7 +89,7 @@ class IdentifyLoop : public ::testing::Test {
   hal::SimDaq make_sim() const {
     return hal::SimDaq(*plant_, cfg_.amplifiers, cfg_.daq, cfg_.sim, period_s(cfg_));
   }
-  runtime::RunOptions stepped(const hal::SimDaq& sim) const {
+  runtime::RunOptions stepped(const hal::SimDaq&) const {
     runtime::RunOptions o;
     o.mode = runtime::LoopMode::kStepped;
     o.sensors = runtime::sensor_context(cfg_);

@@ -22,6 +22,17 @@
 namespace flexctl::app {
 namespace {
 
+/// A run request; the service builds the same from a protocol request.
+RunRequest request(mpc::SchemeKind scheme, double duration_s,
+                   std::optional<double> setpoint_deg = std::nullopt, std::string model = {}) {
+  RunRequest r;
+  r.scheme = scheme;
+  r.duration_s = duration_s;
+  r.setpoint_deg = setpoint_deg;
+  r.model = std::move(model);
+  return r;
+}
+
 bool contains(const std::string& s, const std::string& part) {
   return s.find(part) != std::string::npos;
 }
@@ -82,8 +93,7 @@ TEST_F(RunSlotTest, StartsIdleAndARunEndsByItsDurationWithASummary) {
   EXPECT_FALSE(slot.poll().has_value());  // nothing to reap
   EXPECT_FALSE(slot.request_stop());      // nothing to stop
 
-  const StartResult r =
-      slot.start_run({.scheme = mpc::SchemeKind::kMP, .setpoint_deg = 30.0, .duration_s = 0.5});
+  const StartResult r = slot.start_run(request(mpc::SchemeKind::kMP, 0.5, 30.0));
   ASSERT_TRUE(r.started) << r.text;
   EXPECT_TRUE(contains(r.text, "MP setpoint 30 deg duration 0.5 s, model exact")) << r.text;
   ASSERT_TRUE(slot.job().has_value());
@@ -118,10 +128,10 @@ TEST_F(RunSlotTest, StartsIdleAndARunEndsByItsDurationWithASummary) {
 
 TEST_F(RunSlotTest, ASecondStartIsRefusedWhileAJobHoldsTheSlotAndAStopEndsIt) {
   RunSlot& slot = make();
-  ASSERT_TRUE(slot.start_run({.scheme = mpc::SchemeKind::kNC}).started);  // until stopped
+  ASSERT_TRUE(slot.start_run(request(mpc::SchemeKind::kNC, 0.0)).started);  // until stopped
   EXPECT_EQ(slot.state(), SlotState::kRunning);
 
-  const StartResult again = slot.start_run({.scheme = mpc::SchemeKind::kMP});
+  const StartResult again = slot.start_run(request(mpc::SchemeKind::kMP, 0.0));
   EXPECT_FALSE(again.started);
   EXPECT_TRUE(contains(again.text, "a run is active (NC)")) << again.text;
   const StartResult ident = slot.start_identify();
@@ -141,7 +151,7 @@ TEST_F(RunSlotTest, ASecondStartIsRefusedWhileAJobHoldsTheSlotAndAStopEndsIt) {
 
 TEST_F(RunSlotTest, AFaultEndsTheJobInStateFaultAndANewJobMayStart) {
   RunSlot& slot = make({"sim.fault.kind=rail", "sim.fault.channel=theta", "sim.fault.at_s=0.2"});
-  ASSERT_TRUE(slot.start_run({.scheme = mpc::SchemeKind::kMP, .duration_s = 2.0}).started);
+  ASSERT_TRUE(slot.start_run(request(mpc::SchemeKind::kMP, 2.0)).started);
   const JobSummary s = wait_for_end(slot);
   EXPECT_EQ(s.exit, runtime::LoopExit::kFault);
   EXPECT_TRUE(s.faulted);
@@ -151,14 +161,14 @@ TEST_F(RunSlotTest, AFaultEndsTheJobInStateFaultAndANewJobMayStart) {
   EXPECT_TRUE(std::filesystem::exists(s.job.dir / "fault_report.txt"));
 
   // A new job gets a new supervisor: the latched fault belonged to the last one.
-  ASSERT_TRUE(slot.start_run({.scheme = mpc::SchemeKind::kNC, .duration_s = 0.1}).started);
+  ASSERT_TRUE(slot.start_run(request(mpc::SchemeKind::kNC, 0.1)).started);
   EXPECT_EQ(slot.state(), SlotState::kRunning);
   (void)wait_for_end(slot);
 }
 
 TEST_F(RunSlotTest, RefusesASetpointTheRulesRefuseWithoutTouchingTheDaq) {
   RunSlot& slot = make();
-  const StartResult r = slot.start_run({.scheme = mpc::SchemeKind::kMP, .setpoint_deg = 150.0});
+  const StartResult r = slot.start_run(request(mpc::SchemeKind::kMP, 0.0, 150.0));
   EXPECT_FALSE(r.started);
   EXPECT_TRUE(contains(r.text, "supervisor.theta_limit_deg")) << r.text;
   EXPECT_EQ(slot.state(), SlotState::kIdle);
@@ -189,11 +199,11 @@ TEST_F(RunSlotTest, IdentifyWritesTheModelAndItsSummarySaysWhere) {
 
 TEST_F(RunSlotTest, LatestNeedsAModelAndASetpointChangeNeedsARunningScheme) {
   RunSlot& slot = make();
-  const StartResult r = slot.start_run({.scheme = mpc::SchemeKind::kMP, .model = "latest"});
+  const StartResult r = slot.start_run(request(mpc::SchemeKind::kMP, 0.0, std::nullopt, "latest"));
   EXPECT_FALSE(r.started);
   EXPECT_TRUE(contains(r.text, "no model in")) << r.text;
   EXPECT_FALSE(slot.set_setpoint(10.0).started);
-  ASSERT_TRUE(slot.start_run({.scheme = mpc::SchemeKind::kNC}).started);  // until stopped
+  ASSERT_TRUE(slot.start_run(request(mpc::SchemeKind::kNC, 0.0)).started);  // until stopped
   EXPECT_TRUE(slot.set_setpoint(10.0).started);
   EXPECT_EQ(slot.job()->setpoint_deg, 10.0);
   const StartResult far = slot.set_setpoint(170.0);
@@ -206,7 +216,7 @@ TEST_F(RunSlotTest, LatestNeedsAModelAndASetpointChangeNeedsARunningScheme) {
 TEST_F(RunSlotTest, OldRunsArePrunedToTheConfiguredCount) {
   RunSlot& slot = make({"telemetry.keep_runs=2"});
   for (int k = 0; k < 4; ++k) {
-    ASSERT_TRUE(slot.start_run({.scheme = mpc::SchemeKind::kNC, .duration_s = 0.05}).started);
+    ASSERT_TRUE(slot.start_run(request(mpc::SchemeKind::kNC, 0.05)).started);
     (void)wait_for_end(slot);
   }
   std::size_t dirs = 0;
@@ -218,7 +228,7 @@ TEST_F(RunSlotTest, OldRunsArePrunedToTheConfiguredCount) {
 
 TEST_F(RunSlotTest, DestroyingTheSlotStopsItsJobAtZeroVolts) {
   RunSlot& slot = make();
-  ASSERT_TRUE(slot.start_run({.scheme = mpc::SchemeKind::kMP}).started);
+  ASSERT_TRUE(slot.start_run(request(mpc::SchemeKind::kMP, 0.0)).started);
   slot_.reset();  // the destructor stops and reaps the job
   EXPECT_EQ(rig_->daq->make_safe(), hal::IoStatus::kOk);
 }

@@ -402,7 +402,7 @@ TEST(Server, IdentifyWritesAModelIntoTheStateDirectoryAndRunUsesTheLatest) {
   const std::string model = str_at(after, "last_run.model_path");
   EXPECT_EQ(std::filesystem::path(model).parent_path(), opt.state_dir / "models");
   EXPECT_TRUE(std::filesystem::is_regular_file(model)) << model;
-  EXPECT_EQ(str_at(after, "last_run.report.identify.model"), model);
+  EXPECT_EQ(str_at(after, "last_run.report.identify.model_path"), model);
   const config::Config cfg = sim_config();
   const hal::BeamModel plant(cfg.plant);
   EXPECT_NO_THROW((void)step_models_for(cfg, plant, model));

@@ -35,6 +35,13 @@ namespace flexctl::app {
 [[nodiscard]] identification::EstimateOptions estimate_options(
     const config::Config& cfg, const identification::StepTestPlan& plan);
 
+/// Checks everything of an identification of `cfg` that can be known before its first sample:
+/// the plan can be built and the model fits in its hold (estimate_options). Called before a run
+/// directory is made or the DAQ is touched, so a plan that cannot work fails in a second, not
+/// after minutes of step tests.
+/// @throws std::invalid_argument naming the keys. @note Not real-time safe.
+void check_identification(const config::Config& cfg);
+
 /// The law of an identification run: plays the plan and records each sample's measurement with
 /// the outputs really applied (identification::Recording's convention).
 ///

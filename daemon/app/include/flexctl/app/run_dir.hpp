@@ -55,6 +55,11 @@ void check_writable_file(const std::filesystem::path& file, std::string_view wha
 /// not a file, its parent exists. @throws std::invalid_argument as check_writable_file.
 void check_writable_dir(const std::filesystem::path& dir, std::string_view what);
 
+/// check_writable_dir, then creates `dir` (and nothing above its parent): an output directory
+/// that is not a run directory (simulate --out, identify --plot, model --out), whose files are
+/// replaced. @throws std::invalid_argument as check_writable_dir, or naming the system's error.
+void make_output_dir(const std::filesystem::path& dir, std::string_view what);
+
 /// Writes `text` to `dir/name` atomically (a temporary file, flushed, renamed over it), so a
 /// crash leaves the old file or the new one. @throws std::runtime_error naming the file.
 void write_run_file(const std::filesystem::path& dir, std::string_view name, std::string_view text);
