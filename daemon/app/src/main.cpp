@@ -126,6 +126,9 @@ int main(int argc, char** argv) {
       "  rotation_time_s            t98: the first instant from which theta stays at or beyond\n"
       "                             98 % of the setpoint to the end of the run; else null\n"
       "  motor_v_peak, pzt_v_peak   max |v_m|, |v_p| at the actuators over the run\n"
+      "  mean_angular_velocity_deg_s  0.8 setpoint / (t90 - t10), t10 and t90 the first\n"
+      "                             instants theta reaches 10 % and 90 % of the setpoint\n"
+      "                             (interpolated); null if it never reaches 90 %\n"
       "README, \"How close to the paper\", has the details and why the tables differ.");
 
   flexctl::app::AnalyzeOptions analyze_opt;

@@ -3,10 +3,12 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <limits>
 #include <new>
 #include <numbers>
 #include <stdexcept>
 #include <string>
+#include <utility>
 
 namespace flexctl::app {
 
@@ -83,6 +85,18 @@ Line fit_line(const std::vector<double>& y, std::size_t n) {
   }
   const double slope = (m * sna - sn * sa) / (m * snn - sn * sn);
   return {(sa - slope * sn) / m, slope};
+}
+
+/// Whether theta [deg] has reached `level` [deg] on its way toward a setpoint of sign setpoint_deg
+/// (at or beyond it, away from 0).
+bool reached(double theta_deg, double level_deg, double setpoint_deg) {
+  return setpoint_deg >= 0.0 ? theta_deg >= level_deg : theta_deg <= level_deg;
+}
+
+/// The instant theta passed `level` between the previous sample (t0, theta0), which had not
+/// reached it, and this one (t1, theta1), which has: linear interpolation.
+double crossing_time(double t0, double theta0, double t1, double theta1, double level) {
+  return t0 + (level - theta0) / (theta1 - theta0) * (t1 - t0);
 }
 
 constexpr int kSections = kDampingLowpassOrder / 2;
@@ -216,14 +230,22 @@ void MetricsAccumulator::push(double t_s, double theta_deg, double tip_mm, doubl
   if (!i14_ && at_or_after(t_s, 14.0)) i14_ = i;
   if (!i15_ && at_or_after(t_s, 15.0)) i15_ = i;
   // t98 needs theta to stay at the target: remember where the current stretch there began.
-  const bool at_target = setpoint_deg_ >= 0.0 ? theta_deg >= target_deg_ : theta_deg <= target_deg_;
+  const bool at_target = reached(theta_deg, target_deg_, setpoint_deg_);
   if (!at_target) {
     entry_.reset();
   } else if (!entry_) {
     entry_ = i;
     entry_t_s_ = t_s;
   }
+  // The velocity window: the first crossings of its two levels, between grid samples.
+  for (auto [fraction, crossed] :
+       {std::pair{kVelocityFromFraction, &t10_s_}, std::pair{kVelocityToFraction, &t90_s_}}) {
+    const double level = fraction * setpoint_deg_;
+    if (*crossed || !reached(theta_deg, level, setpoint_deg_)) continue;
+    *crossed = i == 0 ? t_s : crossing_time(last_t_s_, last_theta_deg_, t_s, theta_deg, level);
+  }
   last_t_s_ = t_s;
+  last_theta_deg_ = theta_deg;
   ring_t_[ring_head_] = t_s;
   ring_theta_[ring_head_] = theta_deg;
   if (++ring_head_ == ring_t_.size()) ring_head_ = 0;
@@ -277,7 +299,50 @@ RunMetrics MetricsAccumulator::finish() {
   m.theta_final_deg = sum / static_cast<double>(kept - first);
   m.motor_v_peak = motor_peak_;
   m.pzt_v_peak = pzt_peak_;
+  if (setpoint_deg_ != 0.0 && t10_s_ && t90_s_ && *t90_s_ > *t10_s_) {
+    m.mean_angular_velocity_deg_s =
+        (kVelocityToFraction - kVelocityFromFraction) * setpoint_deg_ / (*t90_s_ - *t10_s_);
+  }
   return m;
+}
+
+namespace {
+
+/// A plain (always defined) metric as a MetricField's value: NaN, which JSON writes as null,
+/// reads back as empty.
+std::optional<double> defined(double v) {
+  return std::isfinite(v) ? std::optional<double>(v) : std::nullopt;
+}
+double plain(std::optional<double> v) { return v ? *v : std::numeric_limits<double>::quiet_NaN(); }
+
+}  // namespace
+
+const std::array<MetricField, 8> kMetricFields{{
+    {"tip_max_14_15_mm", "mm", [](const RunMetrics& m) { return m.tip_max_14_15_mm; },
+     [](RunMetrics& m, std::optional<double> v) { m.tip_max_14_15_mm = v; }},
+    {"tip_max_after_rotation_mm", "mm",
+     [](const RunMetrics& m) { return m.tip_max_after_rotation_mm; },
+     [](RunMetrics& m, std::optional<double> v) { m.tip_max_after_rotation_mm = v; }},
+    {"damping_ratio_pct", "%", [](const RunMetrics& m) { return m.damping_ratio_pct; },
+     [](RunMetrics& m, std::optional<double> v) { m.damping_ratio_pct = v; }},
+    {"theta_final_deg", "deg", [](const RunMetrics& m) { return defined(m.theta_final_deg); },
+     [](RunMetrics& m, std::optional<double> v) { m.theta_final_deg = plain(v); }},
+    {"rotation_time_s", "s", [](const RunMetrics& m) { return m.rotation_time_s; },
+     [](RunMetrics& m, std::optional<double> v) { m.rotation_time_s = v; }},
+    {"motor_v_peak", "V", [](const RunMetrics& m) { return defined(m.motor_v_peak); },
+     [](RunMetrics& m, std::optional<double> v) { m.motor_v_peak = plain(v); }},
+    {"pzt_v_peak", "V", [](const RunMetrics& m) { return defined(m.pzt_v_peak); },
+     [](RunMetrics& m, std::optional<double> v) { m.pzt_v_peak = plain(v); }},
+    {"mean_angular_velocity_deg_s", "deg/s",
+     [](const RunMetrics& m) { return m.mean_angular_velocity_deg_s; },
+     [](RunMetrics& m, std::optional<double> v) { m.mean_angular_velocity_deg_s = v; }},
+}};
+
+const MetricField* find_metric(std::string_view name) noexcept {
+  for (const MetricField& f : kMetricFields) {
+    if (f.name == name) return &f;
+  }
+  return nullptr;
 }
 
 RunMetrics compute_metrics(const TruthTrace& tr, double setpoint_deg) {

@@ -3,6 +3,8 @@
 #include <optional>
 #include <string_view>
 
+#include "flexctl/app/metrics.hpp"
+
 namespace flexctl::app {
 
 void write_loop_json(JsonWriter& w, const runtime::LoopStats& s) {
@@ -28,21 +30,14 @@ void write_loop_json(JsonWriter& w, const runtime::LoopStats& s) {
 }
 
 void write_metrics_json(JsonWriter& w, const RunMetrics& m) {
-  const auto optional = [&w](std::string_view key, const std::optional<double>& v) {
-    w.key(key);
-    if (v) {
+  for (const MetricField& f : kMetricFields) {
+    w.key(f.name);
+    if (const std::optional<double> v = f.get(m)) {
       w.value(*v);
     } else {
       w.null();
     }
-  };
-  optional("tip_max_14_15_mm", m.tip_max_14_15_mm);
-  optional("tip_max_after_rotation_mm", m.tip_max_after_rotation_mm);
-  optional("damping_ratio_pct", m.damping_ratio_pct);
-  w.key("theta_final_deg").value(m.theta_final_deg);
-  optional("rotation_time_s", m.rotation_time_s);
-  w.key("motor_v_peak").value(m.motor_v_peak);
-  w.key("pzt_v_peak").value(m.pzt_v_peak);
+  }
 }
 
 }  // namespace flexctl::app

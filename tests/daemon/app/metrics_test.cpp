@@ -156,6 +156,96 @@ TEST(MetricsTest, RotationTimeNeedsThetaToStayAtTheTarget) {
   EXPECT_NEAR(*md.rotation_time_s, 7.0, 1e-9);
 }
 
+// The mean angular velocity is the slope of theta between its first crossings of 10 % and 90 %
+// of the setpoint. On a ramp the crossings' linear interpolation is exact, so the metric is the
+// ramp's slope up to the round-off of the grid times.
+constexpr double kRampRelTol = 1e-12;
+// On a first-order rise the chord between two samples misses the curve's crossing by about
+// dt^2 / (8 tau) (the curvature over the slope), 1.6e-7 s at dt = 1 ms and tau = 0.8 s: under
+// 1e-7 of the 1.76 s window.
+constexpr double kFirstOrderRelTol = 1e-6;
+
+TEST(MetricsTest, MeanAngularVelocityIsTheSlopeBetweenTenAndNinetyPercent) {
+  const double dt = 1e-3;
+  // 37 deg/s to 45 deg: the levels 4.5 and 40.5 deg fall between grid samples.
+  const RunMetrics up = compute_metrics(
+      make_trace(
+          20001, dt, [](double t) { return std::min(37.0 * t, 45.0); }, [](double) { return 0.0; },
+          [](double) { return 0.0; }, [](double) { return 0.0; }),
+      45.0);
+  ASSERT_TRUE(up.mean_angular_velocity_deg_s.has_value());
+  EXPECT_NEAR(*up.mean_angular_velocity_deg_s, 37.0, 37.0 * kRampRelTol);
+  // Toward a negative setpoint the velocity is negative; a hold before the ramp does not count.
+  const RunMetrics down = compute_metrics(
+      make_trace(
+          8001, dt, [](double t) { return t < 2.0 ? 0.0 : std::max(-23.0 * (t - 2.0), -40.0); },
+          [](double) { return 0.0; }, [](double) { return 0.0; }, [](double) { return 0.0; }),
+      -40.0);
+  ASSERT_TRUE(down.mean_angular_velocity_deg_s.has_value());
+  EXPECT_NEAR(*down.mean_angular_velocity_deg_s, -23.0, 23.0 * kRampRelTol);
+  // theta = sp (1 - e^{-t / tau}) crosses 10 % at tau ln(10 / 9) and 90 % at tau ln 10.
+  const double tau = 0.8;
+  const RunMetrics rise = compute_metrics(
+      make_trace(
+          10001, dt, [tau](double t) { return 45.0 * (1.0 - std::exp(-t / tau)); },
+          [](double) { return 0.0; }, [](double) { return 0.0; }, [](double) { return 0.0; }),
+      45.0);
+  const double expected = 0.8 * 45.0 / (tau * std::log(9.0));
+  ASSERT_TRUE(rise.mean_angular_velocity_deg_s.has_value());
+  EXPECT_NEAR(*rise.mean_angular_velocity_deg_s, expected, expected * kFirstOrderRelTol);
+  // The first crossings count: an overshoot and a fall back below 90 % change nothing.
+  const RunMetrics back = compute_metrics(
+      make_trace(
+          20001, dt, [](double t) { return t < 3.0 ? std::min(20.0 * t, 50.0) : 30.0; },
+          [](double) { return 0.0; }, [](double) { return 0.0; }, [](double) { return 0.0; }),
+      45.0);
+  ASSERT_TRUE(back.mean_angular_velocity_deg_s.has_value());
+  EXPECT_NEAR(*back.mean_angular_velocity_deg_s, 20.0, 20.0 * kRampRelTol);
+}
+
+TEST(MetricsTest, MeanAngularVelocityIsNullWithoutARise) {
+  const double dt = 1e-3;
+  // Never at 90 % of the setpoint.
+  const TruthTrace short_of = make_trace(
+      20001, dt, [](double t) { return std::min(10.0 * t, 40.0); }, [](double) { return 0.0; },
+      [](double) { return 0.0; }, [](double) { return 0.0; });
+  EXPECT_FALSE(compute_metrics(short_of, 45.0).mean_angular_velocity_deg_s.has_value());
+  // A zero setpoint has no rise, and a run that starts beyond 90 % of its setpoint none to time.
+  const TruthTrace still = make_trace(
+      2001, dt, [](double) { return 0.0; }, [](double) { return 0.0; }, [](double) { return 0.0; },
+      [](double) { return 0.0; });
+  EXPECT_FALSE(compute_metrics(still, 0.0).mean_angular_velocity_deg_s.has_value());
+  const TruthTrace there = make_trace(
+      2001, dt, [](double) { return 45.0; }, [](double) { return 0.0; }, [](double) { return 0.0; },
+      [](double) { return 0.0; });
+  EXPECT_FALSE(compute_metrics(there, 45.0).mean_angular_velocity_deg_s.has_value());
+}
+
+// Every metric has one name, the one its JSON key and the sweep's columns use, and a value that
+// reads back through the same table.
+TEST(MetricsTest, MetricFieldsNameEveryMetricOnceAndRoundTrip) {
+  RunMetrics m;
+  m.tip_max_14_15_mm = 1.0;
+  m.damping_ratio_pct = 3.0;
+  m.theta_final_deg = 4.0;
+  m.rotation_time_s = 5.0;
+  m.motor_v_peak = 6.0;
+  m.pzt_v_peak = 7.0;
+  m.mean_angular_velocity_deg_s = 8.0;
+  RunMetrics copy;
+  for (const flexctl::app::MetricField& f : flexctl::app::kMetricFields) {
+    EXPECT_EQ(flexctl::app::find_metric(f.name), &f);
+    f.set(copy, f.get(m));
+    EXPECT_EQ(f.get(copy), f.get(m)) << f.name;
+  }
+  EXPECT_FALSE(copy.tip_max_after_rotation_mm.has_value());
+  EXPECT_EQ(flexctl::app::find_metric("tip"), nullptr);
+  // A plain metric set empty is NaN, which reads back as empty.
+  flexctl::app::find_metric("motor_v_peak")->set(copy, std::nullopt);
+  EXPECT_TRUE(std::isnan(copy.motor_v_peak));
+  EXPECT_FALSE(flexctl::app::find_metric("motor_v_peak")->get(copy).has_value());
+}
+
 // The accumulator keeps a ring of the last second instead of theta and the running window
 // indices instead of the times: each metric must be what a pass over the whole trace gives,
 // bit for bit, whatever the run length (a fault ends a run early).

@@ -45,5 +45,25 @@ TEST(RunJson, PercentilesOfAnEmptyRunAreNull) {
       << w.str();
 }
 
+// The metrics object: every metric under its key in a fixed order, null where the run does not
+// define it (the keys before mean_angular_velocity_deg_s are those simulate --json always had).
+TEST(RunJson, MetricsObjectKeepsItsKeysInOrderAndUndefinedAsNull) {
+  RunMetrics m;
+  m.tip_max_14_15_mm = 0.25;
+  m.damping_ratio_pct = 3.5;
+  m.theta_final_deg = 45.0;
+  m.motor_v_peak = 9.0;
+  m.pzt_v_peak = 200.0;
+  m.mean_angular_velocity_deg_s = 12.5;
+  JsonWriter w;
+  w.begin_object();
+  write_metrics_json(w, m);
+  w.end_object();
+  EXPECT_EQ(w.str(),
+            "{\"tip_max_14_15_mm\":0.25,\"tip_max_after_rotation_mm\":null,"
+            "\"damping_ratio_pct\":3.5,\"theta_final_deg\":45,\"rotation_time_s\":null,"
+            "\"motor_v_peak\":9,\"pzt_v_peak\":200,\"mean_angular_velocity_deg_s\":12.5}");
+}
+
 }  // namespace
 }  // namespace flexctl::app

@@ -4,8 +4,10 @@
 /// The paper's performance metrics (Table 4) computed from the plant truth on the sub-step grid,
 /// as the README's "Metric definitions" state them. Off the real-time path.
 
+#include <array>
 #include <cstddef>
 #include <optional>
+#include <string_view>
 #include <vector>
 
 #include "flexctl/runtime/record.hpp"
@@ -44,7 +46,35 @@ struct RunMetrics {
   std::optional<double> rotation_time_s;
   double motor_v_peak = 0.0;  ///< max |v_m| over the run [V]
   double pzt_v_peak = 0.0;    ///< max |v_p| over the run [V]
+  /// Mean joint angular velocity during the rotation [deg/s]: 0.8 theta_sp / (t90 - t10), where
+  /// t10 and t90 are the first instants theta reaches 10 % and 90 % of the setpoint (linear
+  /// interpolation between the samples around each crossing), i.e. (theta(t90) - theta(t10)) /
+  /// (t90 - t10); it has the sign of the setpoint. Empty for a zero setpoint or a run that does
+  /// not reach 90 % of it.
+  std::optional<double> mean_angular_velocity_deg_s;
 };
+
+/// Fraction of the setpoint whose first crossing starts (kVelocityFromFraction) and ends
+/// (kVelocityToFraction) the window of RunMetrics::mean_angular_velocity_deg_s: the rise from
+/// 10 % to 90 % leaves out the start and the settling, where theta barely moves.
+inline constexpr double kVelocityFromFraction = 0.1;
+inline constexpr double kVelocityToFraction = 0.9;
+
+/// One metric of RunMetrics by name: the JSON key and column name it is written under, its
+/// unit, and its value (empty where the run does not define it; a plain field is never empty).
+struct MetricField {
+  std::string_view name;  ///< JSON key, e.g. "tip_max_14_15_mm"
+  std::string_view unit;  ///< e.g. "mm"
+  std::optional<double> (*get)(const RunMetrics&);
+  /// Sets the metric; an empty value sets a plain field to NaN (what JSON null reads back as).
+  void (*set)(RunMetrics&, std::optional<double>);
+};
+
+/// Every metric of RunMetrics, in the order of the metrics JSON (write_metrics_json).
+extern const std::array<MetricField, 8> kMetricFields;
+
+/// The field named `name`, or null.
+[[nodiscard]] const MetricField* find_metric(std::string_view name) noexcept;
 
 /// The low-pass that isolates the first beam mode for the damping metric: an 8th-order
 /// Butterworth at 5 Hz run forward and backward (zero phase, |H|^2 = 1 / (1 + (f / 5 Hz)^16)
@@ -115,6 +145,8 @@ class MetricsAccumulator final : public runtime::RecordSink {
   std::optional<std::size_t> entry_;      // first sample of the current stretch at the target
   double entry_t_s_ = 0.0;
   double last_t_s_ = 0.0;
+  double last_theta_deg_ = 0.0;
+  std::optional<double> t10_s_, t90_s_;  // first crossings of the velocity window's levels
   double motor_peak_ = 0.0, pzt_peak_ = 0.0;
   // The newest ring_.size() samples of (t, theta), oldest at ring_head_ once full.
   std::vector<double> ring_t_, ring_theta_;

@@ -15,9 +15,10 @@ namespace flexctl::app {
 /// the open object of `w`.
 void write_loop_json(JsonWriter& w, const runtime::LoopStats& stats);
 
-/// Writes the Table 4 metrics `tip_max_14_15_mm, tip_max_after_rotation_mm, damping_ratio_pct,
-/// theta_final_deg, rotation_time_s, motor_v_peak, pzt_v_peak` into the open object of `w`
-/// (a metric the run does not define is null).
+/// Writes the metrics of kMetricFields under their names, in that order (`tip_max_14_15_mm,
+/// tip_max_after_rotation_mm, damping_ratio_pct, theta_final_deg, rotation_time_s, motor_v_peak,
+/// pzt_v_peak, mean_angular_velocity_deg_s`), into the open object of `w` (a metric the run does
+/// not define is null).
 void write_metrics_json(JsonWriter& w, const RunMetrics& m);
 
 }  // namespace flexctl::app
