@@ -18,6 +18,7 @@
 #include <utility>
 
 #include "errors.hpp"
+#include "fnv1a64.hpp"
 #include "yaml_tree.hpp"
 
 namespace flexctl::config {
@@ -47,32 +48,6 @@ std::string format_real(double v) {
 
 // ---- checksum -----------------------------------------------------------------------------------
 
-class Fnv1a64 {
- public:
-  void bytes(const void* data, std::size_t n) noexcept {
-    const auto* p = static_cast<const unsigned char*>(data);
-    for (std::size_t i = 0; i < n; ++i) {
-      h_ ^= p[i];
-      h_ *= 1099511628211ull;
-    }
-  }
-  /// Little-endian, so the value does not depend on the host's byte order.
-  void u64(std::uint64_t v) noexcept {
-    unsigned char b[8];
-    for (int i = 0; i < 8; ++i) b[i] = static_cast<unsigned char>(v >> (8 * i));
-    bytes(b, 8);
-  }
-  void real(double v) noexcept {
-    std::uint64_t bits = 0;
-    std::memcpy(&bits, &v, sizeof bits);
-    u64(bits);
-  }
-  [[nodiscard]] std::uint64_t value() const noexcept { return h_; }
-
- private:
-  std::uint64_t h_ = 14695981039346656037ull;
-};
-
 struct PairValues {
   bool integrating = false;
   double slope = 0.0;
@@ -81,7 +56,7 @@ struct PairValues {
 
 std::string checksum_text(std::int64_t schema, double ts_s, std::int64_t length,
                           const std::array<std::array<PairValues, 2>, 2>& pairs) {
-  Fnv1a64 h;
+  detail::Fnv1a64 h;
   h.bytes("flexctl-model", 13);
   h.u64(static_cast<std::uint64_t>(schema));
   h.real(ts_s);

@@ -1,3 +1,4 @@
+#include <cstdio>
 #include <string>
 #include <string_view>
 #include <variant>
@@ -5,6 +6,7 @@
 
 #include "fields.hpp"
 #include "flexctl/config/config.hpp"
+#include "fnv1a64.hpp"
 
 namespace flexctl::config {
 
@@ -55,6 +57,14 @@ std::string to_yaml(const Config& config) {
     out += indent + std::string(p) + ": " + detail::format_value(c, field) + comment(field);
   }
   return out;
+}
+
+std::string fingerprint(const Config& config) {
+  detail::Fnv1a64 h;
+  h.text(to_yaml(config));
+  char hex[17];
+  std::snprintf(hex, sizeof hex, "%016llx", static_cast<unsigned long long>(h.value()));
+  return "fnv1a64:" + std::string(hex);
 }
 
 }  // namespace flexctl::config

@@ -425,6 +425,19 @@ TEST(ConfigRoundTrip, ConfigWithOverridesAndAwkwardValues) {
   EXPECT_EQ(back.rig_name, "quote \" backslash \\ tab \t newline \n hash # colon: ünïcødé");
 }
 
+// The fingerprint follows the configuration, not where it came from: a configuration read back
+// from its own YAML has the same one, and any changed value another.
+TEST(ConfigRoundTrip, FingerprintIsEqualForEqualConfigurationsOnly) {
+  const ScratchDir dir;
+  const Config c = load_preset("paper-simulation");
+  EXPECT_EQ(fingerprint(reload(c, dir)), fingerprint(c));
+  EXPECT_THAT(fingerprint(c), ::testing::MatchesRegex("fnv1a64:[0-9a-f]{16}"));
+  Config other = c;
+  other.sim.seed += 1;
+  EXPECT_NE(fingerprint(other), fingerprint(c));
+  EXPECT_NE(fingerprint(load_preset("lab-rig")), fingerprint(c));
+}
+
 TEST(ConfigRoundTrip, EmptySiteList) {
   const ScratchDir dir;
   const Config c = load(set_request({"plant.pzt.sites=[]"}));

@@ -1,5 +1,6 @@
 #include "flexctl/app/json.hpp"
 
+#include <charconv>
 #include <cmath>
 #include <cstdio>
 
@@ -86,8 +87,12 @@ JsonWriter& JsonWriter::value(double v) {
     return *this;
   }
   char buf[32];
-  std::snprintf(buf, sizeof buf, "%.10g", v);
-  out_ += buf;
+  if (numbers_ == JsonNumbers::kRoundTrip) {
+    out_.append(buf, std::to_chars(buf, buf + sizeof buf, v).ptr);
+  } else {
+    std::snprintf(buf, sizeof buf, "%.10g", v);
+    out_ += buf;
+  }
   return *this;
 }
 JsonWriter& JsonWriter::value(long long v) {

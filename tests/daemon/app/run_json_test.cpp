@@ -5,6 +5,8 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <cstdlib>
 #include <limits>
 
 namespace flexctl::app {
@@ -63,6 +65,23 @@ TEST(RunJson, MetricsObjectKeepsItsKeysInOrderAndUndefinedAsNull) {
             "{\"tip_max_14_15_mm\":0.25,\"tip_max_after_rotation_mm\":null,"
             "\"damping_ratio_pct\":3.5,\"theta_final_deg\":45,\"rotation_time_s\":null,"
             "\"motor_v_peak\":9,\"pzt_v_peak\":200,\"mean_angular_velocity_deg_s\":12.5}");
+}
+
+// Round-trip numbers read back to the same double (what lets a sweep's shards merge to the
+// bytes of the whole run); the default keeps ten digits.
+TEST(RunJson, RoundTripNumbersReadBackExactly) {
+  const double values[] = {0.1, 1.0 / 3.0, 7.2012345678901234, -2.5e-300, 6.02214076e23, 45.0};
+  for (const double v : values) {
+    JsonWriter exact(JsonNumbers::kRoundTrip);
+    exact.value(v);
+    EXPECT_EQ(std::strtod(exact.str().c_str(), nullptr), v) << exact.str();
+  }
+  JsonWriter exact(JsonNumbers::kRoundTrip);
+  exact.begin_array().value(0.1).value(45.0).value(std::nan("")).end_array();
+  EXPECT_EQ(exact.str(), "[0.1,45,null]");
+  JsonWriter ten;
+  ten.value(1.0 / 3.0);
+  EXPECT_EQ(ten.str(), "0.3333333333");
 }
 
 }  // namespace

@@ -23,11 +23,11 @@ enum class RealtimePolicy : std::uint8_t {
 
 /// Real-time loop settings (`loop.*`).
 struct LoopParams {
-  double period_ms = 10.0;             ///< Ts [ms]
+  double period_ms = 10.0;  ///< Ts [ms]
   RealtimePolicy realtime = RealtimePolicy::kBestEffort;
-  int priority = 80;                   ///< SCHED_FIFO priority (1..99)
-  int cpu = -1;                        ///< CPU to pin the RT thread to; -1 = no affinity
-  int overrun_burst = 5;               ///< consecutive overruns that trip a fault
+  int priority = 80;      ///< SCHED_FIFO priority (1..99)
+  int cpu = -1;           ///< CPU to pin the RT thread to; -1 = no affinity
+  int overrun_burst = 5;  ///< consecutive overruns that trip a fault
 };
 
 /// Motion task (`motion.*`).
@@ -51,14 +51,14 @@ struct TelemetryParams {
 
 /// Open-loop identification plan (`identification.*`).
 struct IdentificationParams {
-  double motor_amplitude_v = 2.0;   ///< v_m pulse amplitude at the actuator [V]
-  double pzt_amplitude_v = 100.0;   ///< v_p step amplitude at the actuator [V]
-  double motor_pulse_s = 0.5;       ///< v_m pulse width [s]
-  double hold_s = 30.0;             ///< hold after each step [s]
-  double rest_s = 5.0;              ///< rest before each step [s]
-  int repeats = 3;                  ///< repeats per MV
-  double travel_limit_deg = 60.0;   ///< |theta| beyond this aborts the plan [deg]
-  bool prbs = false;                ///< PRBS excitation instead of pulses
+  double motor_amplitude_v = 2.0;  ///< v_m pulse amplitude at the actuator [V]
+  double pzt_amplitude_v = 100.0;  ///< v_p step amplitude at the actuator [V]
+  double motor_pulse_s = 0.5;      ///< v_m pulse width [s]
+  double hold_s = 30.0;            ///< hold after each step [s]
+  double rest_s = 5.0;             ///< rest before each step [s]
+  int repeats = 3;                 ///< repeats per MV
+  double travel_limit_deg = 60.0;  ///< |theta| beyond this aborts the plan [deg]
+  bool prbs = false;               ///< PRBS excitation instead of pulses
 };
 
 /// The effective configuration.
@@ -99,5 +99,10 @@ struct LoadRequest {
 
 /// The configuration as YAML that `load` reads back to an equal Config. @note Not real-time safe.
 [[nodiscard]] std::string to_yaml(const Config& config);
+
+/// "fnv1a64:<16 hex digits>" of to_yaml(config): equal for equal configurations, so results
+/// computed from two configurations can be told apart without carrying either. Not
+/// cryptographic. @note Not real-time safe.
+[[nodiscard]] std::string fingerprint(const Config& config);
 
 }  // namespace flexctl::config

@@ -4,15 +4,25 @@
 /// A minimal streaming JSON writer for the command line's `--json` outputs (write-only; no JSON
 /// library is needed to produce a few flat objects). Not real-time safe.
 
+#include <cstdint>
 #include <string>
 #include <string_view>
 #include <vector>
 
 namespace flexctl::app {
 
+/// How a JsonWriter writes doubles.
+enum class JsonNumbers : std::uint8_t {
+  kTenDigits,  ///< %.10g: short, for people and scripts (simulate, run, status, analyze)
+  kRoundTrip,  ///< the shortest text that reads back to the same double (a sweep's shards merge
+               ///< to the bytes of the whole run)
+};
+
 /// Builds one JSON document. Non-finite numbers are written as null (JSON has no NaN).
 class JsonWriter {
  public:
+  explicit JsonWriter(JsonNumbers numbers = JsonNumbers::kTenDigits) : numbers_(numbers) {}
+
   JsonWriter& begin_object();
   JsonWriter& end_object();
   JsonWriter& begin_array();
@@ -34,6 +44,7 @@ class JsonWriter {
 
  private:
   void separate();
+  JsonNumbers numbers_;
   std::string out_;
   std::vector<bool> first_;  // one entry per open container: no element written yet
   bool after_key_ = false;
