@@ -4,6 +4,8 @@ add_library(flexctl_app
   src/metrics.cpp
   src/setup.cpp
   src/simulate.cpp
+  src/sweep.cpp
+  src/sweep_json.cpp
   src/plots.cpp
   src/analyze.cpp
   src/identify.cpp
@@ -26,9 +28,11 @@ add_library(flexctl_app
 add_library(flexctl::app ALIAS flexctl_app)
 target_include_directories(flexctl_app PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>)
+# nlohmann_json reads a sweep's shards back (sweep_json.cpp); header-only.
+find_package(nlohmann_json 3.10 REQUIRED)
 target_link_libraries(flexctl_app
   PUBLIC flexctl::runtime flexctl::identification
-  PRIVATE flexctl_warnings)
+  PRIVATE flexctl_warnings nlohmann_json::nlohmann_json)
 # sd_notify, sd_watchdog_enabled and sd_journal_send, through dlopen (src/systemd.cpp).
 target_include_directories(flexctl_app PRIVATE ${SYSTEMD_INCLUDE_DIRS})
 target_link_libraries(flexctl_app PRIVATE ${CMAKE_DL_LIBS})

@@ -101,3 +101,10 @@ flexctl_add_test(daemon_rig_test
   SOURCES app/rig_test.cpp
   LIBS flexctl::app
   LABELS unit)
+
+# flexctl sweep as a library: grid, checks, faults as results, threads and shards.
+flexctl_add_test(daemon_sweep_test
+  SOURCES app/sweep_test.cpp
+  LIBS flexctl::app
+  LABELS unit)
+

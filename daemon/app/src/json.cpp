@@ -6,6 +6,11 @@
 
 namespace flexctl::app {
 
+std::string round_trip_text(double v) {
+  char buf[32];  // the longest shortest form, e.g. -2.2250738585072014e-308, has 24
+  return std::string(buf, std::to_chars(buf, buf + sizeof buf, v).ptr);
+}
+
 std::string json_escape(std::string_view s) {
   std::string out;
   out.reserve(s.size());
@@ -86,10 +91,10 @@ JsonWriter& JsonWriter::value(double v) {
     out_ += "null";
     return *this;
   }
-  char buf[32];
   if (numbers_ == JsonNumbers::kRoundTrip) {
-    out_.append(buf, std::to_chars(buf, buf + sizeof buf, v).ptr);
+    out_ += round_trip_text(v);
   } else {
+    char buf[32];
     std::snprintf(buf, sizeof buf, "%.10g", v);
     out_ += buf;
   }

@@ -50,6 +50,10 @@ class JsonWriter {
   bool after_key_ = false;
 };
 
+/// The shortest text that reads back (strtod) to exactly `v`, e.g. "0.1", "45", "-2.5e-300";
+/// finite v only.
+[[nodiscard]] std::string round_trip_text(double v);
+
 /// `s` with JSON string escapes applied (no surrounding quotes).
 [[nodiscard]] std::string json_escape(std::string_view s);
 
