@@ -19,6 +19,7 @@ add_library(flexctl_app
   src/client.cpp
   src/cmd_analyze.cpp
   src/cmd_simulate.cpp
+  src/cmd_sweep.cpp
   src/cmd_model.cpp
   src/cmd_run.cpp
   src/cmd_identify.cpp
@@ -56,4 +57,5 @@ endif()
 install(TARGETS flexctl RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 install(FILES ${PROJECT_SOURCE_DIR}/tools/plot_simulation.py
   ${PROJECT_SOURCE_DIR}/tools/plot_step_responses.py
+  ${PROJECT_SOURCE_DIR}/tools/plot_sweep.py
   DESTINATION ${CMAKE_INSTALL_DATADIR}/flexctl/tools)

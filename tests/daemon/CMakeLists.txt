@@ -108,3 +108,9 @@ flexctl_add_test(daemon_sweep_test
   LIBS flexctl::app
   LABELS unit)
 
+# flexctl sweep through the binary (FLEXCTL_BINARY): Slurm shards and merge, --jobs, refusals.
+flexctl_add_test(daemon_sweep_cli_test
+  SOURCES app/sweep_cli_test.cpp
+  LIBS flexctl::app
+  LABELS integration)
+add_dependencies(daemon_sweep_cli_test flexctl)

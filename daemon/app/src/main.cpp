@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "flexctl/app/commands.hpp"
+#include "flexctl/app/metrics.hpp"
 #include "flexctl/config/config.hpp"
 #include "flexctl/mpc/scheme.hpp"
 #include "flexctl/runtime/rt.hpp"
@@ -39,12 +40,12 @@ void setup_logging(const std::string& level) {
   spdlog::set_level(spdlog::level::from_str(level));
 }
 
-flexctl::config::Config load_config(const GlobalOptions& g) {
+flexctl::config::LoadRequest load_request(const GlobalOptions& g) {
   flexctl::config::LoadRequest req;
   req.preset = g.preset;
   req.config_file = g.config_file;
   req.overrides = g.overrides;
-  return flexctl::config::load(req);
+  return req;
 }
 
 /// The names --scheme accepts: every scheme, and `all` where several can run.
@@ -53,6 +54,24 @@ std::vector<std::string> scheme_choices(bool with_all) {
                                  flexctl::mpc::kSchemeNames.end());
   if (with_all) names.emplace_back("all");
   return names;
+}
+
+/// The output options of `sweep` and `sweep merge`.
+void add_sweep_output_options(CLI::App& cmd, flexctl::app::SweepOutputOptions& o) {
+  std::vector<std::string> metrics;
+  for (const flexctl::app::MetricField& f : flexctl::app::kMetricFields) {
+    metrics.emplace_back(f.name);
+  }
+  cmd.add_flag("--json", o.json, "Print the results as one JSON object instead of the table");
+  cmd.add_option("--csv", o.csv_path, "Write one row per run to this CSV file");
+  cmd.add_option("--plot", o.plot_dir,
+                 "Write sweep.json and a figure of --metric against --x, one line per scheme, "
+                 "error bars +-1 std over the seeds, to this directory");
+  cmd.add_option("--metric", o.metric, "The figure's y axis")
+      ->check(CLI::IsMember(metrics))
+      ->default_val(o.metric);
+  cmd.add_option("--x", o.x,
+                 "The figure's x axis: a varied key or a metric (default: the first --vary key)");
 }
 
 /// Global options go on the app and every subcommand, so they work before or after it.
@@ -130,6 +149,43 @@ int main(int argc, char** argv) {
       "                             instants theta reaches 10 % and 90 % of the setpoint\n"
       "                             (interpolated); null if it never reaches 90 %\n"
       "README, \"How close to the paper\", has the details and why the tables differ.");
+
+  flexctl::app::SweepOptions sweep_opt;
+  CLI::App* sweep = app.add_subcommand(
+      "sweep", "Run a grid of simulations on every core; shards for a cluster; merge");
+  sweep
+      ->add_option("--vary", sweep_opt.vary,
+                   "key.path=a:b:n (n values from a to b) or key.path=v1,v2,... (repeatable; "
+                   "the grid is the product)")
+      ->allow_extra_args(false);
+  sweep->add_option("--scheme", sweep_opt.schemes, flexctl::mpc::scheme_name_list() + ", or all")
+      ->delimiter(',')
+      ->check(CLI::IsMember(scheme_choices(true)));
+  sweep->add_option("--seeds", sweep_opt.seeds, "Runs per point, noise seeds sim.seed + 0, 1, ...")
+      ->check(CLI::Range(1, 10000))
+      ->default_val(1);
+  sweep->add_option("--duration", sweep_opt.duration_s, "Simulated seconds per run")
+      ->check(CLI::Range(0.01, 3600.0))
+      ->default_val(20.0);
+  sweep->add_option("--jobs", sweep_opt.jobs, "Worker threads (default: every available core)")
+      ->check(CLI::Range(1, 4096));
+  sweep->add_option("--shard", sweep_opt.shard,
+                    "i/n: run the i-th of n disjoint slices (default: SLURM_ARRAY_TASK_ID / "
+                    "SLURM_ARRAY_TASK_COUNT when set)");
+  add_sweep_output_options(*sweep, sweep_opt.output);
+  sweep->footer(
+      "Points are the product of the --vary values (the first key slowest) times the schemes;\n"
+      "each runs --seeds times with sim.seed + 0, 1, ... (the same noise at every point and\n"
+      "scheme), as `flexctl simulate --set sim.seed=...` would run it. Every point's\n"
+      "configuration and scheme are checked before the first run. A run that faults (or whose\n"
+      "setup is refused) is a result: its status says so and its metrics are null. Exit code 0\n"
+      "once every run has run. Metrics: see `flexctl simulate --help`.");
+  flexctl::app::SweepMergeOptions merge_opt;
+  CLI::App* sweep_merge = sweep->add_subcommand(
+      "merge", "Join the JSON of a sweep's shards: the whole sweep's results, byte for byte");
+  sweep_merge->add_option("files", merge_opt.files, "The shards' `sweep --json` outputs")
+      ->required();
+  add_sweep_output_options(*sweep_merge, merge_opt.output);
 
   flexctl::app::AnalyzeOptions analyze_opt;
   CLI::App* analyze = app.add_subcommand(
@@ -219,13 +275,24 @@ int main(int argc, char** argv) {
     if (!b->empty()) g.overrides.push_back("daq.backend=" + *b);
   }
   try {
-    const flexctl::config::Config cfg = load_config(g);
+    const flexctl::config::Config cfg = flexctl::config::load(load_request(g));
     if (config_show->parsed()) {
       std::cout << flexctl::config::to_yaml(cfg);
       return kExitOk;
     }
     if (model->parsed()) return flexctl::app::cmd_model(cfg, model_opt);
     if (simulate->parsed()) return flexctl::app::cmd_simulate(cfg, sim);
+    if (sweep_merge->parsed()) {
+      // Options of sweep itself reach merge only through fallthrough: they would be ignored.
+      for (const CLI::Option* o : sweep->get_options()) {
+        if (o->count() > 0 && o->get_name() != "--help") {
+          throw std::invalid_argument("sweep merge: " + o->get_name() +
+                                      " belongs to sweep, not to merge");
+        }
+      }
+      return flexctl::app::cmd_sweep_merge(merge_opt);
+    }
+    if (sweep->parsed()) return flexctl::app::cmd_sweep(load_request(g), sweep_opt);
     if (analyze->parsed()) return flexctl::app::cmd_analyze(cfg, analyze_opt);
     if (run->parsed()) return flexctl::app::cmd_run(cfg, run_opt);
     if (identify->parsed()) return flexctl::app::cmd_identify(cfg, id_opt);

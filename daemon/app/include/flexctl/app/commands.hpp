@@ -8,6 +8,7 @@
 
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "flexctl/config/config.hpp"
 
@@ -29,6 +30,35 @@ struct SimulateOptions {
   std::string model_path;      ///< identified model file (step_models_for); empty = exact models
 };
 [[nodiscard]] int cmd_simulate(const config::Config& cfg, const SimulateOptions& opt);
+
+/// What `flexctl sweep` and `flexctl sweep merge` write besides the log.
+struct SweepOutputOptions {
+  bool json = false;     ///< the sweep's JSON (sweep_json.hpp) on stdout instead of the table
+  std::string csv_path;  ///< one row per run to this file; empty = none
+  std::string plot_dir;  ///< sweep.json and a figure (tools/plot_sweep.py) here; empty = none
+  std::string metric = "damping_ratio_pct";  ///< the figure's y axis, a metric name
+  std::string x;  ///< the figure's x axis: a varied key or a metric; empty = the first varied key
+};
+
+/// `flexctl sweep`: a grid of simulate runs on several threads (sweep.hpp). Faulted runs are
+/// results: the exit code is 0 once every run of the shard has run.
+struct SweepOptions {
+  std::vector<std::string> vary;            ///< `key=a:b:n` or `key=v1,v2,...` each
+  std::vector<std::string> schemes{"all"};  ///< scheme names, or all
+  int seeds = 1;                            ///< runs per point
+  double duration_s = 20.0;                 ///< simulated time per run [s]
+  int jobs = 0;       ///< worker threads; 0 = one per CPU this process may run on
+  std::string shard;  ///< "i/n"; empty = SLURM_ARRAY_TASK_ID/COUNT if set, else the whole grid
+  SweepOutputOptions output;
+};
+[[nodiscard]] int cmd_sweep(const config::LoadRequest& base, const SweepOptions& opt);
+
+/// `flexctl sweep merge`: the shards' JSON files joined into the whole sweep's results.
+struct SweepMergeOptions {
+  std::vector<std::string> files;  ///< the shards' `sweep --json` outputs
+  SweepOutputOptions output;
+};
+[[nodiscard]] int cmd_sweep_merge(const SweepMergeOptions& opt);
 
 /// `flexctl model`: the plant's frequencies, poles, coefficients and static gains.
 struct ModelOptions {
