@@ -33,6 +33,7 @@
 #include <vector>
 
 #include "bench_clock.hpp"
+#include "bench_setup.hpp"
 #include "flexctl/app/setup.hpp"
 #include "flexctl/app/simulate.hpp"
 #include "flexctl/config/config.hpp"
@@ -47,31 +48,8 @@ using flexctl::mpc::SchemeKind;
 constexpr SchemeKind kSchemes[] = {SchemeKind::kNC, SchemeKind::kMC, SchemeKind::kPC,
                                    SchemeKind::kMP, SchemeKind::kMIMO};
 
-struct Setup {
-  flexctl::config::Config cfg;
-  std::unique_ptr<flexctl::hal::BeamModel> plant;
-  flexctl::mpc::PlantStepModels models;
-};
-
-/// "paper-simulation", "lab-rig" (constraints off), "lab-rig-constrained" (as shipped) or
-/// "lab-rig-soft" (as shipped but a 0.05 V soft vibration limit, so that the QP with slacks runs).
-const Setup& setup_of(const std::string& name) {
-  static std::map<std::string, Setup> cache;
-  auto it = cache.find(name);
-  if (it == cache.end()) {
-    Setup s;
-    flexctl::config::LoadRequest req;
-    req.preset = name.starts_with("lab-rig") ? "lab-rig" : name;
-    s.cfg = flexctl::config::load(req);
-    if (name == "lab-rig") s.cfg.controller.constraints.enabled = false;
-    if (name == "lab-rig-soft") s.cfg.controller.constraints.vibration_limit_v = 0.05;
-    s.plant = std::make_unique<flexctl::hal::BeamModel>(s.cfg.plant);
-    s.models = flexctl::app::exact_step_models(*s.plant, flexctl::app::period_s(s.cfg),
-                                               flexctl::app::model_length_samples(s.cfg));
-    it = cache.emplace(name, std::move(s)).first;
-  }
-  return it->second;
-}
+using flexctl::bench::Setup;
+using flexctl::bench::setup_of;
 
 void scheme_update(benchmark::State& state, SchemeKind kind, std::string preset) {
   const Setup& s = setup_of(preset);
@@ -178,8 +156,7 @@ void scheme_sequence(benchmark::State& state, SchemeKind kind, std::string prese
 void simulate_run(benchmark::State& state, SchemeKind kind) {
   const Setup& s = setup_of("paper-simulation");
   for (auto _ : state) {
-    auto r = flexctl::app::simulate(s.cfg, *s.plant, s.models, kind, 20.0, {}, {}, nullptr,
-                                    {.samples = false, .trace = false});
+    auto r = flexctl::bench::simulate_20s(s, kind);
     benchmark::DoNotOptimize(r.metrics.tip_max_14_15_mm);
   }
   state.counters["x_real_time"] = benchmark::Counter(20.0 * static_cast<double>(state.iterations()),
