@@ -3,11 +3,11 @@
 
 usage: plot_paper_figures.py WORK OUT
 
-WORK holds what tools/paper_figures ran: ts<Ts>/ (simulate --out of paper-simulation at Ts ms,
-all schemes) with ts<Ts>.json, rho<rho>/ (MP with both move suppressions at rho) with
-rho<rho>.json, and analyze_NC.json, analyze_PC.json. OUT gets sample_time.png,
-move_suppression.png, decentralised_pzt.png, pzt_voltage.png and summary.md (the numbers the
-README quotes).
+WORK holds what tools/paper_figures ran: sample_time.json (the sweep of paper-simulation over
+Ts), ts10/ (simulate --out of paper-simulation at its Ts of 10 ms, all schemes) with ts10.json,
+rho<rho>/ (MP with both move suppressions at rho) with rho<rho>.json, and analyze_NC.json,
+analyze_PC.json. OUT gets sample_time.png, move_suppression.png, decentralised_pzt.png,
+pzt_voltage.png and summary.md (the numbers the README quotes).
 """
 import json
 import os
@@ -64,39 +64,46 @@ def finish_time_plot(fig, ax, ylabel, title, out, name):
     save(fig, out, name)
 
 
+def sweep_means(path, key):
+    """{(value of key as float, scheme): the point's mean metrics} of a flexctl sweep's JSON."""
+    with open(path) as f:
+        doc = json.load(f)
+    return {(float(p["values"][key]), p["scheme"]): p["mean"] for p in doc["points"]}
+
+
 def sample_time(work, out, lines):
-    metrics = {ts: runs(os.path.join(work, f"ts{ts}.json")) for ts in SAMPLE_TIMES_MS}
-    fig = plt.figure(figsize=(11, 6.5))
-    grid = fig.add_gridspec(len(SAMPLE_TIMES_MS), 2, width_ratios=[1.6, 1])
-    for row, ts in enumerate(SAMPLE_TIMES_MS):
-        ax = fig.add_subplot(grid[row, 0])
-        tip_panel(ax, load(os.path.join(work, f"ts{ts}"), "NC"), metrics[ts]["NC"],
-                  f"NC at Ts = {ts} ms", "C0")
-        if row == len(SAMPLE_TIMES_MS) - 1:
-            ax.set_xlabel("time [s]")
-    ax = fig.add_subplot(grid[:, 1])
-    for i, s in enumerate(SCHEMES):
-        tips = [metrics[ts][s]["tip_max_14_15_mm"] for ts in SAMPLE_TIMES_MS]
-        ax.plot(SAMPLE_TIMES_MS, tips, "o-", color=f"C{i}", label=f"{s} (flexctl)")
-        ax.axhline(PAPER_TABLE4[s][0], color=f"C{i}", ls=":", lw=1)
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xticks(SAMPLE_TIMES_MS)
-    ax.set_xticklabels([str(t) for t in SAMPLE_TIMES_MS])
-    ax.set_xlabel("sample time Ts [ms]")
-    ax.set_ylabel("max |tip| in [14, 15] s [mm]")
-    ax.set_title("every scheme; dotted: the paper's Table 4", fontsize=9)
-    ax.grid(True, which="both", lw=0.3)
-    ax.legend(fontsize=8)
+    means = sweep_means(os.path.join(work, "sample_time.json"), "loop.period_ms")
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.5))
+    for metric, paper_col, ax, ylabel in (
+            ("tip_max_14_15_mm", 0, axes[0], "max |tip| in [14, 15] s [mm]"),
+            ("damping_ratio_pct", 1, axes[1], "damping ratio within 15 s [%]")):
+        for i, s in enumerate(SCHEMES):
+            pts = [(ts, means[(ts, s)][metric]) for ts in SAMPLE_TIMES_MS
+                   if means[(ts, s)][metric] is not None]
+            ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", color=f"C{i}",
+                    label=f"{s} (flexctl)")
+            ax.axhline(PAPER_TABLE4[s][paper_col], color=f"C{i}", ls=":", lw=1)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xticks(SAMPLE_TIMES_MS)
+        ax.set_xticklabels([str(t) for t in SAMPLE_TIMES_MS])
+        ax.set_xlabel("sample time Ts [ms]")
+        ax.set_ylabel(ylabel)
+        ax.grid(True, which="both", lw=0.3)
+        ax.legend(fontsize=8)
+    axes[0].set_title("dotted: the paper's Table 4", fontsize=9)
+    axes[1].set_title("dotted: the paper's Table 4; MC: null (mode 1 overdamped) below 50 ms",
+                      fontsize=9)
     fig.suptitle("paper-simulation with only the sample time changed (the paper does not print "
-                 "it)", fontsize=10)
+                 "it): flexctl sweep --vary loop.period_ms=5,10,20,50", fontsize=10)
     save(fig, out, "sample_time.png")
-    lines += ["## Sample time (paper-simulation, `--set loop.period_ms=Ts`)", "",
+    lines += ["## Sample time (paper-simulation, `flexctl sweep --vary loop.period_ms=5,10,20,50`)",
+              "",
               "| Ts [ms] | " + " | ".join(f"{s} tip [mm] / damping [%]" for s in SCHEMES) + " |",
               "|---" * (len(SCHEMES) + 1) + "|"]
     for ts in SAMPLE_TIMES_MS:
-        cells = [f"{fmt(metrics[ts][s]['tip_max_14_15_mm'], '.3g')} / "
-                 f"{fmt(metrics[ts][s]['damping_ratio_pct'], '.2f')}" for s in SCHEMES]
+        cells = [f"{fmt(means[(ts, s)]['tip_max_14_15_mm'], '.3g')} / "
+                 f"{fmt(means[(ts, s)]['damping_ratio_pct'], '.2f')}" for s in SCHEMES]
         lines.append(f"| {ts} | " + " | ".join(cells) + " |")
     lines.append("")
 

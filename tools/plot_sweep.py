@@ -4,10 +4,12 @@
 usage: plot_sweep.py SWEEP_JSON OUT_DIR --metric METRIC --x X
 
 SWEEP_JSON is the output of `flexctl sweep --json` (or `sweep merge --json`). One line per
-scheme and per combination of the other varied keys; each marker is the mean of the point's
+scheme and per combination of the varied keys other than X (when X is a metric, other than the
+first varied key, which is taken to be what moves X); each marker is the mean of the point's
 runs, its error bars +-1 sample standard deviation over them (in x too when X is a metric).
 An axis whose values are all positive and span two decades or more is drawn logarithmic.
-Writes OUT_DIR/<METRIC>_vs_<X>.png and OUT_DIR/<METRIC>_vs_<X>.md, the table of what is drawn.
+Writes OUT_DIR/<METRIC>_vs_<X>.png and OUT_DIR/<METRIC>_vs_<X>.md, the table of what is drawn
+(mean +- std, and how many of the point's runs define the metric).
 """
 import argparse
 import json
@@ -59,7 +61,9 @@ def main(argv):
     if not x_is_key and args.x not in units:
         print(f"plot_sweep.py: {args.x} is neither a varied key nor a metric", file=sys.stderr)
         return 2
-    others = [k for k in keys if k != args.x]
+    # The keys that split the lines: every varied key but the x axis; when x is a metric, the
+    # first varied key is what moves it (e.g. a PDT time constant and the velocity it gives).
+    others = [k for k in keys if k != args.x] if x_is_key else keys[1:]
     categorical = x_is_key and any(number(v) is None
                                    for a in head["vary"] if a["key"] == args.x
                                    for v in a["values"])
@@ -112,16 +116,16 @@ def main(argv):
     plt.close(fig)
 
     x_head = args.x + ("" if x_is_key else f" [{units[args.x]}]")
-    rows = [f"| {' | '.join(['scheme'] + others)} | {x_head} | {args.metric} "
-            f"[{units[args.metric]}] | runs ok |",
-            "|---" * (len(others) + 4) + "|"]
+    columns = ["scheme"] + [k for k in keys if k != args.x]
+    rows = [f"| {' | '.join(columns)} | {x_head} | {args.metric} [{units[args.metric]}] | "
+            f"runs that define it |",
+            "|---" * (len(columns) + 3) + "|"]
     for label, pts in lines.items():
         for x, xerr, y, yerr, p in sorted(pts, key=lambda q: (q[0] is None, q[0] or 0.0)):
             x_text = p["values"][args.x] if x_is_key else fmt(x, xerr)
-            ok = sum(1 for r in p["runs"] if r["status"] == "ok")
-            cells = [p["scheme"]] + [p["values"][k] for k in others]
+            cells = [p["scheme"]] + [p["values"][k] for k in keys if k != args.x]
             rows.append(f"| {' | '.join(cells)} | {x_text} | {fmt(y, yerr)} | "
-                        f"{ok}/{len(p['runs'])} |")
+                        f"{p['n'][args.metric]}/{len(p['runs'])} |")
     with open(os.path.join(args.out_dir, name + ".md"), "w") as f:
         f.write("\n".join(rows) + "\n")
     print(f"{name}.png and {name}.md written to {args.out_dir}", file=sys.stderr)
