@@ -7,6 +7,9 @@
 //   - x_real_time: simulated seconds per wall second of the whole sweep, plan included;
 //   - x_single: that over the baseline's simulated seconds per wall second, both measured in the
 //     same repetition, so that the load of a shared machine weighs on both;
+//   - x_ideal: what n plain threads running the baseline's runs between them (no sweep at all)
+//     reach over the baseline: the parallelism the machine gives at that moment. On a machine
+//     whose other core is busy it is near 1, and x_single cannot exceed it;
 //   - plan_ms: the plan's share of the sweep's wall time;
 //   - rss_start_mb, rss_end_mb: the resident set when the 20th run ends and when the last does;
 //     rss_growth_mb their difference (a sweep that kept something per run would grow with it).
@@ -19,6 +22,7 @@
 #include <cstdio>
 #include <memory>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "bench_clock.hpp"
@@ -68,6 +72,19 @@ void sweep(benchmark::State& state, int jobs) {
       benchmark::DoNotOptimize(r.metrics.tip_max_14_15_mm);
     }
     const double baseline_s = std::chrono::duration<double>(Clock::now() - b0).count();
+    const auto p0 = Clock::now();
+    {
+      std::vector<std::jthread> threads;
+      for (int t = 0; t < jobs; ++t) {
+        threads.emplace_back([&s, t, jobs] {
+          for (int i = t; i < kBaselineRuns; i += jobs) {
+            auto r = flexctl::bench::simulate_20s(s, flexctl::mpc::SchemeKind::kMP);
+            benchmark::DoNotOptimize(r.metrics.tip_max_14_15_mm);
+          }
+        });
+      }
+    }
+    const double ideal_s = std::chrono::duration<double>(Clock::now() - p0).count();
 
     double rss_start = 0.0;
     double rss_end = 0.0;
@@ -87,6 +104,7 @@ void sweep(benchmark::State& state, int jobs) {
     const double rate = runs * kRunS / sweep_s;
     state.counters["x_real_time"] = rate;
     state.counters["x_single"] = rate / (kBaselineRuns * kRunS / baseline_s);
+    state.counters["x_ideal"] = baseline_s / ideal_s;
     state.counters["plan_ms"] = 1e3 * std::chrono::duration<double>(t1 - t0).count();
     state.counters["rss_start_mb"] = rss_start;
     state.counters["rss_end_mb"] = rss_end;
