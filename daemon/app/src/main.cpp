@@ -160,7 +160,8 @@ int main(int argc, char** argv) {
       ->allow_extra_args(false);
   sweep->add_option("--scheme", sweep_opt.schemes, flexctl::mpc::scheme_name_list() + ", or all")
       ->delimiter(',')
-      ->check(CLI::IsMember(scheme_choices(true)));
+      ->check(CLI::IsMember(scheme_choices(true)))
+      ->default_str("all");
   sweep->add_option("--seeds", sweep_opt.seeds, "Runs per point, noise seeds sim.seed + 0, 1, ...")
       ->check(CLI::Range(1, 10000))
       ->default_val(1);
@@ -186,6 +187,11 @@ int main(int argc, char** argv) {
   sweep_merge->add_option("files", merge_opt.files, "The shards' `sweep --json` outputs")
       ->required();
   add_sweep_output_options(*sweep_merge, merge_opt.output);
+  sweep_merge->footer(
+      "The files must be the slices of one sweep (--shard i/n or a Slurm job array): the same\n"
+      "header, the same n, every slice once, each file exactly its slice's runs. The result is\n"
+      "the unsharded run's, byte for byte. A missing, repeated, truncated or foreign file exits\n"
+      "with code 2 and is named.");
 
   flexctl::app::AnalyzeOptions analyze_opt;
   CLI::App* analyze = app.add_subcommand(

@@ -313,32 +313,31 @@ struct SweepPlan::Setting {
   std::shared_ptr<Models> models;
 };
 
-SweepPlan::SweepPlan(SweepSpec spec) : spec_(std::move(spec)) {
-  if (spec_.schemes.empty()) throw std::invalid_argument("sweep: no scheme to run");
-  for (std::size_t i = 0; i < spec_.schemes.size(); ++i) {
-    if (std::find(spec_.schemes.begin(), spec_.schemes.begin() + static_cast<std::ptrdiff_t>(i),
-                  spec_.schemes[i]) != spec_.schemes.begin() + static_cast<std::ptrdiff_t>(i)) {
-      throw std::invalid_argument("--scheme: " + std::string(mpc::to_string(spec_.schemes[i])) +
+SweepPlan::SweepPlan(SweepSpec spec) {
+  if (spec.schemes.empty()) throw std::invalid_argument("sweep: no scheme to run");
+  for (std::size_t i = 0; i < spec.schemes.size(); ++i) {
+    if (std::find(spec.schemes.begin(), spec.schemes.begin() + static_cast<std::ptrdiff_t>(i),
+                  spec.schemes[i]) != spec.schemes.begin() + static_cast<std::ptrdiff_t>(i)) {
+      throw std::invalid_argument("--scheme: " + std::string(mpc::to_string(spec.schemes[i])) +
                                   " is given twice");
     }
   }
-  if (spec_.seeds < 1 || spec_.seeds > 10'000) {
-    throw std::invalid_argument("--seeds " + std::to_string(spec_.seeds) +
-                                " must be in [1, 10000]");
+  if (spec.seeds < 1 || spec.seeds > 10'000) {
+    throw std::invalid_argument("--seeds " + std::to_string(spec.seeds) + " must be in [1, 10000]");
   }
-  if (!(spec_.duration_s > 0.0) || !(spec_.duration_s <= 3600.0)) {
-    throw std::invalid_argument("--duration " + std::to_string(spec_.duration_s) +
+  if (!(spec.duration_s > 0.0) || !(spec.duration_s <= 3600.0)) {
+    throw std::invalid_argument("--duration " + std::to_string(spec.duration_s) +
                                 " must be in (0, 3600] s");
   }
-  std::size_t runs = spec_.schemes.size() * static_cast<std::size_t>(spec_.seeds);
-  for (std::size_t a = 0; a < spec_.axes.size(); ++a) {
-    const SweepAxis& axis = spec_.axes[a];
+  std::size_t runs = spec.schemes.size() * static_cast<std::size_t>(spec.seeds);
+  for (std::size_t a = 0; a < spec.axes.size(); ++a) {
+    const SweepAxis& axis = spec.axes[a];
     for (std::size_t b = 0; b < a; ++b) {
-      if (spec_.axes[b].key == axis.key) {
+      if (spec.axes[b].key == axis.key) {
         throw std::invalid_argument("--vary " + axis.key + " is given twice");
       }
     }
-    for (const std::string& o : spec_.base.overrides) {
+    for (const std::string& o : spec.base.overrides) {
       if (override_key(o) == axis.key) {
         throw std::invalid_argument("--vary " + axis.key + " is also set by --set " + o +
                                     ", which every point would override");
@@ -352,26 +351,26 @@ SweepPlan::SweepPlan(SweepSpec spec) : spec_(std::move(spec)) {
     runs *= axis.values.size();
   }
 
-  const config::Config base = config::load(spec_.base);
+  const config::Config base = config::load(spec.base);
   header_.flexctl = std::string(kVersion) + " (" + kGitRevision + ")";
   header_.preset = base.preset;
-  header_.config_file = spec_.base.config_file;
-  header_.set = spec_.base.overrides;
+  header_.config_file = spec.base.config_file;
+  header_.set = spec.base.overrides;
   header_.fingerprint = config::fingerprint(base);
-  header_.axes = spec_.axes;
-  header_.schemes = spec_.schemes;
-  header_.seeds = spec_.seeds;
-  header_.duration_s = spec_.duration_s;
-  points_ = expand_grid(spec_.axes, spec_.schemes);
+  header_.axes = std::move(spec.axes);
+  header_.schemes = std::move(spec.schemes);
+  header_.seeds = spec.seeds;
+  header_.duration_s = spec.duration_s;
+  points_ = expand_grid(header_.axes, header_.schemes);
 
-  const std::size_t combinations = points_.size() / spec_.schemes.size();
+  const std::size_t combinations = points_.size() / header_.schemes.size();
   std::map<std::string, std::shared_ptr<Setting::Models>> shared;
   for (std::size_t c = 0; c < combinations; ++c) {
-    const SweepPoint& first = points_[c * spec_.schemes.size()];
-    const std::vector<std::string> overrides = point_overrides(spec_.axes, first);
+    const SweepPoint& first = points_[c * header_.schemes.size()];
+    const std::vector<std::string> overrides = point_overrides(header_.axes, first);
     const std::string label = "sweep point " + values_text(overrides) + " (" +
                               std::to_string(c + 1) + " of " + std::to_string(combinations) + ")";
-    config::LoadRequest request = spec_.base;
+    config::LoadRequest request = spec.base;
     request.overrides.insert(request.overrides.end(), overrides.begin(), overrides.end());
     auto setting = std::make_unique<Setting>();
     try {
@@ -386,7 +385,7 @@ SweepPlan::SweepPlan(SweepSpec spec) : spec_(std::move(spec)) {
       throw std::invalid_argument(label + ": " + e.what());
     }
     setting->models = models;
-    for (const mpc::SchemeKind k : spec_.schemes) {
+    for (const mpc::SchemeKind k : header_.schemes) {
       try {
         (void)build_scheme(setting->config, k, models->models, &models->realizations);
       } catch (const std::invalid_argument& e) {
@@ -401,7 +400,7 @@ SweepPlan::SweepPlan(SweepSpec spec) : spec_(std::move(spec)) {
 SweepPlan::~SweepPlan() = default;
 
 std::size_t SweepPlan::run_count() const noexcept {
-  return points_.size() * static_cast<std::size_t>(spec_.seeds);
+  return points_.size() * static_cast<std::size_t>(header_.seeds);
 }
 
 std::size_t SweepPlan::run_count(Shard shard) const noexcept {
@@ -412,7 +411,7 @@ std::size_t SweepPlan::run_count(Shard shard) const noexcept {
 }
 
 SweepRun SweepPlan::run_one(std::size_t run_index) const {
-  const auto seeds = static_cast<std::size_t>(spec_.seeds);
+  const auto seeds = static_cast<std::size_t>(header_.seeds);
   const SweepPoint& point = points_[run_index / seeds];
   const Setting& setting = *settings_[point.setting];
   config::Config cfg = setting.config;
@@ -424,9 +423,9 @@ SweepRun SweepPlan::run_one(std::size_t run_index) const {
   out.seed = cfg.sim.seed;
   try {
     // The metrics need neither the samples nor the trace, which would cost a run's memory.
-    const SimulationResult r =
-        simulate(cfg, setting.models->plant, setting.models->models, point.scheme, spec_.duration_s,
-                 {}, {}, &setting.models->realizations, {.samples = false, .trace = false});
+    const SimulationResult r = simulate(
+        cfg, setting.models->plant, setting.models->models, point.scheme, header_.duration_s, {},
+        {}, &setting.models->realizations, {.samples = false, .trace = false});
     if (r.faulted) {
       out.status = RunStatus::kFault;
       out.fault = r.fault;

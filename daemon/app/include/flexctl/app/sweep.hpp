@@ -195,7 +195,6 @@ class SweepPlan {
   struct Setting;
   [[nodiscard]] SweepRun run_one(std::size_t run_index) const;
 
-  SweepSpec spec_;
   SweepHeader header_;
   std::vector<SweepPoint> points_;
   std::vector<std::unique_ptr<Setting>> settings_;  // one per combination of axis values
