@@ -64,14 +64,16 @@ void add_sweep_output_options(CLI::App& cmd, flexctl::app::SweepOutputOptions& o
   }
   cmd.add_flag("--json", o.json, "Print the results as one JSON object instead of the table");
   cmd.add_option("--csv", o.csv_path, "Write one row per run to this CSV file");
-  cmd.add_option("--plot", o.plot_dir,
-                 "Write sweep.json and a figure of --metric against --x, one line per scheme, "
-                 "error bars +-1 std over the seeds, to this directory");
+  CLI::Option* plot =
+      cmd.add_option("--plot", o.plot_dir,
+                     "Write sweep.json and a figure of --metric against --x, one line per scheme, "
+                     "error bars +-1 std over the seeds, to this directory");
   cmd.add_option("--metric", o.metric, "The figure's y axis")
       ->check(CLI::IsMember(metrics))
       ->default_val(o.metric);
   cmd.add_option("--x", o.x,
-                 "The figure's x axis: a varied key or a metric (default: the first --vary key)");
+                 "The figure's x axis: a varied key or a metric (default: the first --vary key)")
+      ->needs(plot);
 }
 
 /// Global options go on the app and every subcommand, so they work before or after it.
