@@ -47,6 +47,11 @@ struct SupervisorParams {
 /// Telemetry (`telemetry.*`).
 struct TelemetryParams {
   int ring_capacity = 65536;  ///< records the SPSC ring holds before it drops (and counts)
+  /// The service keeps at most this many run directories under its state directory's runs/,
+  /// deleting the oldest (logged); 0 = no limit.
+  int keep_runs = 200;
+  /// ... and at most this many bytes of them [bytes]; 0 = no limit.
+  std::uint64_t keep_bytes = 20'000'000'000ULL;
 };
 
 /// Open-loop identification plan (`identification.*`).
