@@ -5,16 +5,14 @@
 #include "flexctl/app/analyze.hpp"
 
 #include <gtest/gtest.h>
-#include <sys/wait.h>
 
-#include <array>
-#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <string>
 
 #include "flexctl/app/setup.hpp"
 #include "flexctl/config/config.hpp"
+#include "support/command.hpp"
 
 namespace flexctl::app {
 namespace {
@@ -80,21 +78,10 @@ TEST(StabilityGate, TuningsNearTheDefaultsThatAreUnstableAreCaught) {
   }
 }
 
-struct Result {
-  int code = -1;
-  std::string out;
-};
+using Result = flexctl::test::CommandResult;
 
 Result run(const std::string& args) {
-  const std::string cmd = std::string(FLEXCTL_BINARY) + " " + args + " 2>&1";
-  Result r;
-  FILE* p = popen(cmd.c_str(), "r");
-  if (p == nullptr) return r;
-  std::array<char, 4096> buf{};
-  while (fgets(buf.data(), buf.size(), p) != nullptr) r.out += buf.data();
-  const int status = pclose(p);
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
+  return flexctl::test::run_command(std::string(FLEXCTL_BINARY) + " " + args + " 2>&1");
 }
 
 TEST(StabilityGate, RunRefusesAnUnstableTuningWithExitCode2UnlessForced) {

@@ -4,36 +4,24 @@
 // that names the problem; identify's travel-limit abort exits 3 with 0 V outputs.
 
 #include <gtest/gtest.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
-#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
 #include <string>
 
+#include "support/command.hpp"
+
 namespace {
 
 namespace fs = std::filesystem;
 
-struct Result {
-  int code = -1;
-  std::string output;  // stdout and stderr
-};
+using Result = flexctl::test::CommandResult;  // out: stdout and stderr
 
 Result flexctl(const std::string& args) {
-  const std::string cmd = std::string(FLEXCTL_BINARY) + " " + args + " 2>&1";
-  Result r;
-  FILE* p = ::popen(cmd.c_str(), "r");
-  if (p == nullptr) return r;
-  char buf[4096];
-  std::size_t n = 0;
-  while ((n = std::fread(buf, 1, sizeof buf, p)) > 0) r.output.append(buf, n);
-  const int status = ::pclose(p);
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
+  return flexctl::test::run_command(std::string(FLEXCTL_BINARY) + " " + args + " 2>&1");
 }
 
 std::string read_text(const fs::path& p) {
@@ -81,42 +69,42 @@ fs::path IdentifyCli::dir_;
 Result IdentifyCli::identify_;
 
 TEST_F(IdentifyCli, IdentifyWritesAModelThatSimulateUses) {
-  ASSERT_EQ(identify_.code, 0) << identify_.output;
-  EXPECT_TRUE(contains(identify_.output, "V_theta <- v_m")) << identify_.output;
-  EXPECT_TRUE(contains(identify_.output, "suggested prediction horizon")) << identify_.output;
+  ASSERT_EQ(identify_.code, 0) << identify_.out;
+  EXPECT_TRUE(contains(identify_.out, "V_theta <- v_m")) << identify_.out;
+  EXPECT_TRUE(contains(identify_.out, "suggested prediction horizon")) << identify_.out;
   EXPECT_TRUE(fs::is_regular_file(model()));
   const Result r = simulate_with(model());
-  EXPECT_EQ(r.code, 0) << r.output;
-  EXPECT_TRUE(contains(r.output, "\"scheme\":\"MP\"")) << r.output;
-  EXPECT_TRUE(contains(r.output, "identified")) << r.output;
+  EXPECT_EQ(r.code, 0) << r.out;
+  EXPECT_TRUE(contains(r.out, "\"scheme\":\"MP\"")) << r.out;
+  EXPECT_TRUE(contains(r.out, "identified")) << r.out;
 }
 
 TEST_F(IdentifyCli, PlotWritesIdentifiedAndExactStepResponses) {
   const fs::path plot = dir_ / "plot";
   const Result r = flexctl("identify --json --out " + (dir_ / "plotted.yaml").string() +
                            " --plot " + plot.string());
-  EXPECT_TRUE(fs::is_regular_file(plot / "identified.csv")) << r.output;
-  EXPECT_TRUE(fs::is_regular_file(plot / "exact.csv")) << r.output;
-  EXPECT_TRUE(contains(r.output, "\"identify\":{")) << r.output;
+  EXPECT_TRUE(fs::is_regular_file(plot / "identified.csv")) << r.out;
+  EXPECT_TRUE(fs::is_regular_file(plot / "exact.csv")) << r.out;
+  EXPECT_TRUE(contains(r.out, "\"identify\":{")) << r.out;
   // tools/install-deps installs python3-matplotlib for the interpreter flexctl runs the
   // plotting scripts with (plots.cpp): the figure is part of the command's contract.
-  EXPECT_EQ(r.code, 0) << r.output;
-  EXPECT_TRUE(fs::is_regular_file(plot / "step_responses.png")) << r.output;
+  EXPECT_EQ(r.code, 0) << r.out;
+  EXPECT_TRUE(fs::is_regular_file(plot / "step_responses.png")) << r.out;
 }
 
 TEST_F(IdentifyCli, ALongerModelIsTruncatedAShorterOneRefused) {
-  ASSERT_EQ(identify_.code, 0) << identify_.output;
+  ASSERT_EQ(identify_.code, 0) << identify_.out;
   const Result shorter = simulate_with(model(), "--set controller.model_length_s=20");
-  EXPECT_EQ(shorter.code, 0) << shorter.output;
-  EXPECT_TRUE(contains(shorter.output, "using the first 2000 of 3000")) << shorter.output;
+  EXPECT_EQ(shorter.code, 0) << shorter.out;
+  EXPECT_TRUE(contains(shorter.out, "using the first 2000 of 3000")) << shorter.out;
   const Result longer = simulate_with(model(), "--set controller.model_length_s=40");
-  EXPECT_EQ(longer.code, 2) << longer.output;
-  EXPECT_TRUE(contains(longer.output, model().string())) << longer.output;
-  EXPECT_TRUE(contains(longer.output, "has 3000 coefficients")) << longer.output;
+  EXPECT_EQ(longer.code, 2) << longer.out;
+  EXPECT_TRUE(contains(longer.out, model().string())) << longer.out;
+  EXPECT_TRUE(contains(longer.out, "has 3000 coefficients")) << longer.out;
 }
 
 TEST_F(IdentifyCli, ACorruptedDigitIsRefusedByTheChecksum) {
-  ASSERT_EQ(identify_.code, 0) << identify_.output;
+  ASSERT_EQ(identify_.code, 0) << identify_.out;
   const fs::path p = edited("corrupted.yaml", [](std::string s) {
     // One digit of the first coefficient list, well inside the numbers.
     std::size_t at = s.find("coefficients:");
@@ -125,13 +113,13 @@ TEST_F(IdentifyCli, ACorruptedDigitIsRefusedByTheChecksum) {
     return s;
   });
   const Result r = simulate_with(p);
-  EXPECT_EQ(r.code, 2) << r.output;
-  EXPECT_TRUE(contains(r.output, p.string())) << r.output;
-  EXPECT_TRUE(contains(r.output, "checksum")) << r.output;
+  EXPECT_EQ(r.code, 2) << r.out;
+  EXPECT_TRUE(contains(r.out, p.string())) << r.out;
+  EXPECT_TRUE(contains(r.out, "checksum")) << r.out;
 }
 
 TEST_F(IdentifyCli, ATruncatedFileIsRefused) {
-  ASSERT_EQ(identify_.code, 0) << identify_.output;
+  ASSERT_EQ(identify_.code, 0) << identify_.out;
   // Cut inside the numbers, like an interrupted copy: no longer YAML.
   const fs::path cut =
       edited("truncated.yaml", [](std::string s) { return s.substr(0, s.size() * 3 / 4); });
@@ -139,25 +127,25 @@ TEST_F(IdentifyCli, ATruncatedFileIsRefused) {
   const fs::path no_end =
       edited("truncated_end.yaml", [](std::string s) { return s.substr(0, s.rfind("end: true")); });
   const Result r1 = simulate_with(cut);
-  EXPECT_EQ(r1.code, 2) << r1.output;
-  EXPECT_TRUE(contains(r1.output, cut.string())) << r1.output;
+  EXPECT_EQ(r1.code, 2) << r1.out;
+  EXPECT_TRUE(contains(r1.out, cut.string())) << r1.out;
   const Result r2 = simulate_with(no_end);
-  EXPECT_EQ(r2.code, 2) << r2.output;
-  EXPECT_TRUE(contains(r2.output, no_end.string())) << r2.output;
-  EXPECT_TRUE(contains(r2.output, "truncated")) << r2.output;
+  EXPECT_EQ(r2.code, 2) << r2.out;
+  EXPECT_TRUE(contains(r2.out, no_end.string())) << r2.out;
+  EXPECT_TRUE(contains(r2.out, "truncated")) << r2.out;
 }
 
 TEST_F(IdentifyCli, AnotherSamplePeriodIsRefusedNamingBoth) {
-  ASSERT_EQ(identify_.code, 0) << identify_.output;
+  ASSERT_EQ(identify_.code, 0) << identify_.out;
   const Result r = simulate_with(model(), "--set loop.period_ms=5");
-  EXPECT_EQ(r.code, 2) << r.output;
-  EXPECT_TRUE(contains(r.output, model().string())) << r.output;
-  EXPECT_TRUE(contains(r.output, "ts_s = 0.01")) << r.output;
-  EXPECT_TRUE(contains(r.output, "loop.period_ms is 5")) << r.output;
+  EXPECT_EQ(r.code, 2) << r.out;
+  EXPECT_TRUE(contains(r.out, model().string())) << r.out;
+  EXPECT_TRUE(contains(r.out, "ts_s = 0.01")) << r.out;
+  EXPECT_TRUE(contains(r.out, "loop.period_ms is 5")) << r.out;
 }
 
 TEST_F(IdentifyCli, AMissingPairIsRefusedNamingIt) {
-  ASSERT_EQ(identify_.code, 0) << identify_.output;
+  ASSERT_EQ(identify_.code, 0) << identify_.out;
   const fs::path p = edited("missing_pair.yaml", [](std::string s) {
     // Drop the vibration_pzt block: from its key to the next top-level key.
     const std::size_t begin = s.find("\nvibration_pzt:");
@@ -165,16 +153,16 @@ TEST_F(IdentifyCli, AMissingPairIsRefusedNamingIt) {
     return s.erase(begin, end - begin);
   });
   const Result r = simulate_with(p);
-  EXPECT_EQ(r.code, 2) << r.output;
-  EXPECT_TRUE(contains(r.output, p.string())) << r.output;
-  EXPECT_TRUE(contains(r.output, "vibration_pzt")) << r.output;
+  EXPECT_EQ(r.code, 2) << r.out;
+  EXPECT_TRUE(contains(r.out, p.string())) << r.out;
+  EXPECT_TRUE(contains(r.out, "vibration_pzt")) << r.out;
 }
 
 TEST_F(IdentifyCli, RunRefusesAMissingModelFileBeforeTouchingTheDaq) {
   const Result r =
       flexctl("run --scheme MP --duration 0.1 --model " + (dir_ / "no-such-model.yaml").string());
-  EXPECT_EQ(r.code, 2) << r.output;
-  EXPECT_TRUE(contains(r.output, "no-such-model.yaml")) << r.output;
+  EXPECT_EQ(r.code, 2) << r.out;
+  EXPECT_TRUE(contains(r.out, "no-such-model.yaml")) << r.out;
 }
 
 TEST_F(IdentifyCli, TravelLimitAbortsWithZeroOutputsAndExitCode3) {
@@ -183,11 +171,11 @@ TEST_F(IdentifyCli, TravelLimitAbortsWithZeroOutputsAndExitCode3) {
       "identify --backend sim --json --set identification.travel_limit_deg=1 "
       "--out " +
       out.string());
-  EXPECT_EQ(r.code, 3) << r.output;
-  EXPECT_TRUE(contains(r.output, "travel_limit")) << r.output;
-  EXPECT_TRUE(contains(r.output, "identification.travel_limit_deg")) << r.output;
-  EXPECT_TRUE(contains(r.output, "every output was set to 0 V")) << r.output;
-  EXPECT_TRUE(contains(r.output, "\"u_applied_v\":[0,0]")) << r.output;
+  EXPECT_EQ(r.code, 3) << r.out;
+  EXPECT_TRUE(contains(r.out, "travel_limit")) << r.out;
+  EXPECT_TRUE(contains(r.out, "identification.travel_limit_deg")) << r.out;
+  EXPECT_TRUE(contains(r.out, "every output was set to 0 V")) << r.out;
+  EXPECT_TRUE(contains(r.out, "\"u_applied_v\":[0,0]")) << r.out;
   EXPECT_FALSE(fs::exists(out));  // no model from an aborted test
 }
 

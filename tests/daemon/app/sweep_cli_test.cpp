@@ -4,15 +4,16 @@
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
-#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
 #include <string>
+#include <utility>
+
+#include "support/command.hpp"
 
 namespace {
 
@@ -54,16 +55,8 @@ class SweepCli : public ::testing::Test {
     const fs::path err = dir_ / "stderr.txt";
     const std::string cmd =
         env + " " + std::string(FLEXCTL_BINARY) + " " + args + " 2>" + err.string();
-    Result r;
-    FILE* p = ::popen(cmd.c_str(), "r");
-    if (p == nullptr) return r;
-    char buf[4096];
-    std::size_t n = 0;
-    while ((n = std::fread(buf, 1, sizeof buf, p)) > 0) r.out.append(buf, n);
-    const int status = ::pclose(p);
-    r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-    r.err = read_text(err);
-    return r;
+    flexctl::test::CommandResult c = flexctl::test::run_command(cmd);
+    return Result{c.code, std::move(c.out), read_text(err)};
   }
 
   fs::path dir_;
