@@ -37,7 +37,9 @@ add_library(flexctl_app
 add_library(flexctl::app ALIAS flexctl_app)
 target_include_directories(flexctl_app PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>)
-# nlohmann_json reads a sweep's shards back (sweep_json.cpp); header-only.
+# nlohmann_json reads a sweep's shards back (sweep_json.cpp); header-only. Not json_reader.hpp:
+# that is the control socket's reader, bounded for hostile lines of a few kB and with every number
+# a double, where a shard is megabytes and carries 64-bit seeds that must read back exactly.
 find_package(nlohmann_json 3.10 REQUIRED)
 target_link_libraries(flexctl_app
   PUBLIC flexctl::runtime flexctl::identification
