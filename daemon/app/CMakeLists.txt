@@ -4,6 +4,8 @@ add_library(flexctl_app
   src/metrics.cpp
   src/setup.cpp
   src/simulate.cpp
+  src/sweep.cpp
+  src/sweep_json.cpp
   src/plots.cpp
   src/analyze.cpp
   src/identify.cpp
@@ -25,6 +27,7 @@ add_library(flexctl_app
   src/client_job.cpp
   src/cmd_analyze.cpp
   src/cmd_simulate.cpp
+  src/cmd_sweep.cpp
   src/cmd_model.cpp
   src/cmd_run.cpp
   src/cmd_identify.cpp
@@ -34,9 +37,13 @@ add_library(flexctl_app
 add_library(flexctl::app ALIAS flexctl_app)
 target_include_directories(flexctl_app PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>)
+# nlohmann_json reads a sweep's shards back (sweep_json.cpp); header-only. Not json_reader.hpp:
+# that is the control socket's reader, bounded for hostile lines of a few kB and with every number
+# a double, where a shard is megabytes and carries 64-bit seeds that must read back exactly.
+find_package(nlohmann_json 3.10 REQUIRED)
 target_link_libraries(flexctl_app
   PUBLIC flexctl::runtime flexctl::identification
-  PRIVATE flexctl_warnings)
+  PRIVATE flexctl_warnings nlohmann_json::nlohmann_json)
 # sd_notify, sd_watchdog_enabled and sd_journal_send, through dlopen (src/systemd.cpp).
 target_include_directories(flexctl_app PRIVATE ${SYSTEMD_INCLUDE_DIRS})
 target_link_libraries(flexctl_app PRIVATE ${CMAKE_DL_LIBS})
@@ -60,4 +67,5 @@ endif()
 install(TARGETS flexctl RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 install(FILES ${PROJECT_SOURCE_DIR}/tools/plot_simulation.py
   ${PROJECT_SOURCE_DIR}/tools/plot_step_responses.py
+  ${PROJECT_SOURCE_DIR}/tools/plot_sweep.py
   DESTINATION ${CMAKE_INSTALL_DATADIR}/flexctl/tools)

@@ -111,3 +111,16 @@ foreach(case workflow hostile mistakes)
       $<TARGET_FILE:flexctl> ${case})
   set_tests_properties(daemon_service_e2e_${case} PROPERTIES LABELS "e2e" TIMEOUT 300)
 endforeach()
+
+# flexctl sweep as a library: grid, checks, faults as results, threads and shards.
+flexctl_add_test(daemon_sweep_test
+  SOURCES app/sweep_test.cpp
+  LIBS flexctl::app
+  LABELS unit)
+
+# flexctl sweep through the binary (FLEXCTL_BINARY): Slurm shards and merge, --jobs, refusals.
+flexctl_add_test(daemon_sweep_cli_test
+  SOURCES app/sweep_cli_test.cpp
+  LIBS flexctl::app
+  LABELS integration)
+add_dependencies(daemon_sweep_cli_test flexctl)

@@ -1,9 +1,15 @@
 #include "flexctl/app/json.hpp"
 
+#include <charconv>
 #include <cmath>
 #include <cstdio>
 
 namespace flexctl::app {
+
+std::string round_trip_text(double v) {
+  char buf[32];  // the longest shortest form, e.g. -2.2250738585072014e-308, has 24
+  return std::string(buf, std::to_chars(buf, buf + sizeof buf, v).ptr);
+}
 
 std::string json_escape(std::string_view s) {
   std::string out;
@@ -85,9 +91,13 @@ JsonWriter& JsonWriter::value(double v) {
     out_ += "null";
     return *this;
   }
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%.10g", v);
-  out_ += buf;
+  if (numbers_ == JsonNumbers::kRoundTrip) {
+    out_ += round_trip_text(v);
+  } else {
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.10g", v);
+    out_ += buf;
+  }
   return *this;
 }
 JsonWriter& JsonWriter::value(long long v) {

@@ -105,4 +105,9 @@ struct LoadRequest {
 /// The configuration as YAML that `load` reads back to an equal Config. @note Not real-time safe.
 [[nodiscard]] std::string to_yaml(const Config& config);
 
+/// "fnv1a64:<16 hex digits>" of to_yaml(config): equal for equal configurations, so results
+/// computed from two configurations can be told apart without carrying either. Not
+/// cryptographic. @note Not real-time safe.
+[[nodiscard]] std::string fingerprint(const Config& config);
+
 }  // namespace flexctl::config
