@@ -7,6 +7,7 @@
 #include <sys/un.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cstring>
 #include <stdexcept>
@@ -98,7 +99,11 @@ void ControlSocket::accept_clients() {
     if (fd < 0) return;  // EAGAIN, or a client that vanished before we took it
     if (clients_.size() >= limits_.max_clients) evict_one();
     const Clock::time_point now = Clock::now();
-    clients_.push_back(Client{fd, {}, {}, false, now, now});
+    Client cl;
+    cl.fd = fd;
+    cl.line_start = now;
+    cl.last_request = now;
+    clients_.push_back(std::move(cl));
   }
 }
 
@@ -134,8 +139,12 @@ bool ControlSocket::read_client(Client& cl, const LineHandler& handler) {
     cl.in.erase(0, nl + 1);
     cl.line_start = now;  // the rest of the buffer is the next line's start
     cl.last_request = now;
-    cl.out += handler(line);
+    const std::chrono::microseconds before = cl.session.period();
+    cl.out += handler(line, cl.session);
     cl.out += '\n';
+    // The first event follows the answer at once: a client sees the state without waiting a
+    // period.
+    if (cl.session.period() != before) cl.next_event = now;
   }
   return cl.out.size() <= limits_.max_pending_output;  // a client that never reads is dropped
 }
@@ -151,12 +160,60 @@ bool ControlSocket::flush_client(Client& cl) {
 
 bool ControlSocket::timed_out(const Client& cl, Clock::time_point now) const {
   if (!cl.in.empty() || cl.discarding) return now - cl.line_start > limits_.line_deadline;
+  if (cl.session.period().count() > 0) return false;  // a subscriber listens, it need not ask
   return now - cl.last_request > limits_.idle_timeout;
+}
+
+std::size_t ControlSocket::subscribers() const noexcept {
+  std::size_t n = 0;
+  for (const Client& cl : clients_) if (cl.session.period().count() > 0) ++n;
+  return n;
+}
+
+bool ControlSocket::stream_to(Client& cl, Clock::time_point now, const EventSource& events) {
+  const std::chrono::microseconds period = cl.session.period();
+  if (period.count() <= 0 || now < cl.next_event) return true;
+  // One event per due time; a service that fell behind re-anchors instead of sending a burst
+  // of identical snapshots.
+  cl.next_event += period;
+  if (cl.next_event <= now) cl.next_event = now + period;
+  if (cl.out.size() >= limits_.max_stream_backlog) {
+    ++cl.dropped;
+    ++events_dropped_;
+    if (!cl.stalled) {
+      cl.stalled = true;
+      cl.stalled_since = now;
+    }
+    if (now - cl.stalled_since > limits_.stream_stall_timeout) {
+      ++stalled_dropped_;
+      spdlog::info("dropping a subscriber that read nothing for {} ms ({} events dropped)",
+                   limits_.stream_stall_timeout.count(), cl.dropped);
+      return false;
+    }
+    return true;
+  }
+  cl.stalled = false;
+  cl.out += events(cl.dropped);
+  cl.out += '\n';
+  return true;
+}
+
+std::chrono::milliseconds ControlSocket::until_next_event(std::chrono::milliseconds cap,
+                                                          Clock::time_point now) const {
+  std::chrono::milliseconds t = cap;
+  for (const Client& cl : clients_) {
+    if (cl.session.period().count() <= 0) continue;
+    const auto left = std::chrono::ceil<std::chrono::milliseconds>(cl.next_event - now);
+    t = std::clamp(left, std::chrono::milliseconds(0), t);
+  }
+  return t;
 }
 
 std::vector<bool> ControlSocket::poll_once(std::chrono::milliseconds timeout,
                                            std::span<const int> extra_fds,
-                                           const LineHandler& handler) {
+                                           const LineHandler& handler,
+                                           const EventSource& events) {
+  if (events) timeout = until_next_event(timeout, Clock::now());
   fds_.clear();
   for (const int fd : extra_fds) fds_.push_back({fd, POLLIN, 0});  // poll ignores fd -1
   const std::size_t listen_at = fds_.size();
@@ -185,7 +242,10 @@ std::vector<bool> ControlSocket::poll_once(std::chrono::milliseconds timeout,
   }
   const Clock::time_point now = Clock::now();
   for (std::size_t i = clients_.size(); i-- > 0;) {
-    if (!flush_client(clients_[i]) || timed_out(clients_[i], now)) drop(i);
+    Client& cl = clients_[i];
+    if ((events && !stream_to(cl, now, events)) || !flush_client(cl) || timed_out(cl, now)) {
+      drop(i);
+    }
   }
   return ready;
 }

@@ -11,6 +11,7 @@
 #include <algorithm>
 #include <array>
 #include <cerrno>
+#include <cmath>
 #include <cstring>
 #include <optional>
 #include <stdexcept>
@@ -198,7 +199,7 @@ struct Server::Impl {
     return error_answer({s.busy ? ErrorCode::kBusy : ErrorCode::kRefused, s.text});
   }
 
-  std::string handle_line(std::string_view line) {
+  std::string handle_line(std::string_view line, Session& session) {
     const auto r = parse_request(line);
     if (const auto* err = std::get_if<ProtocolError>(&r)) return error_answer(*err);
     const Request& req = std::get<Request>(r);
@@ -237,6 +238,9 @@ struct Server::Impl {
         j.end_object();
         return j.str();
       }
+      case Request::Kind::kSubscribe:
+        session.subscribe(std::chrono::microseconds(std::llround(1e6 / req.rate_hz)));
+        return subscribe_answer(cfg, req.rate_hz);
     }
     return error_answer({ErrorCode::kInternal, "unhandled request"});
   }
@@ -274,7 +278,14 @@ struct Server::Impl {
                      : "");
     notify("READY=1\nSTATUS=idle, listening on " + socket_path.string());
 
-    const LineHandler handler = [this](std::string_view line) { return handle_line(line); };
+    const LineHandler handler = [this](std::string_view line, Session& session) {
+      return handle_line(line, session);
+    };
+    // Sampled here, on the service thread, from the loop's published snapshot: the loop never
+    // learns that anyone watches.
+    const EventSource events = [this](std::uint64_t dropped) {
+      return stream_event(slot, cfg, dropped);
+    };
     const std::array<int, 2> extra{wake_fd.get(), signal_fd.get()};
     bool quit = false;
     while (!quit) {
@@ -284,7 +295,7 @@ struct Server::Impl {
             std::chrono::ceil<std::chrono::milliseconds>(next_ping - Clock::now());
         timeout = std::clamp(until_ping, std::chrono::milliseconds(0), timeout);
       }
-      const std::vector<bool> ready = socket.poll_once(timeout, extra, handler);
+      const std::vector<bool> ready = socket.poll_once(timeout, extra, handler, events);
       if (ready[0]) quit = true;
       if (ready[1] && on_signal()) quit = true;
       reap(false);

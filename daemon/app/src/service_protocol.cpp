@@ -41,13 +41,14 @@ struct Command {
   std::array<std::string_view, 5> members;  // besides "cmd"; unused entries are empty
 };
 
-constexpr std::array<Command, 6> kCommands = {{
+constexpr std::array<Command, 7> kCommands = {{
     {"hello", Request::Kind::kHello, {}},
     {"status", Request::Kind::kStatus, {"text"}},
     {"run", Request::Kind::kRun, {"scheme", "setpoint_deg", "duration_s", "model", "force"}},
     {"identify", Request::Kind::kIdentify, {}},
     {"stop", Request::Kind::kStop, {}},
     {"setpoint", Request::Kind::kSetpoint, {"deg"}},
+    {"subscribe", Request::Kind::kSubscribe, {"rate_hz"}},
 }};
 
 ProtocolError bad(std::string message) { return {ErrorCode::kBadRequest, std::move(message)}; }
@@ -151,6 +152,18 @@ std::variant<Request, ProtocolError> parse_request(std::string_view line) {
       if (auto* e = std::get_if<ProtocolError>(&sp)) return *e;
       req.setpoint_deg = std::get<std::optional<double>>(sp);
       if (!req.setpoint_deg) return bad("setpoint needs \"deg\", the new setpoint in degrees");
+      break;
+    }
+    case Request::Kind::kSubscribe: {
+      auto r = number("rate_hz");
+      if (auto* e = std::get_if<ProtocolError>(&r)) return *e;
+      if (const auto& rv = std::get<std::optional<double>>(r)) {
+        if (!(*rv >= 1.0 && *rv <= kMaxStreamRateHz)) {
+          return bad("rate_hz must be from 1 to " + std::to_string(static_cast<int>(kMaxStreamRateHz)) +
+                     " events a second");
+        }
+        req.rate_hz = *rv;
+      }
       break;
     }
   }

@@ -56,6 +56,15 @@ void write_progress(JsonWriter& j, const RunSlot& slot, const config::Config& cf
   j.end_object();
 }
 
+void write_last_fault(JsonWriter& j, const std::optional<JobSummary>& last) {
+  j.key("last_fault");
+  if (!last || last->fault.empty()) {
+    j.null();
+  } else {
+    j.value(last->fault);
+  }
+}
+
 }  // namespace
 
 void write_job_json(JsonWriter& j, std::string_view key, const JobInfo& job) {
@@ -98,13 +107,37 @@ std::string status_answer(const RunSlot& slot, const config::Config& cfg, bool t
     }
     j.end_object();
   }
-  j.key("last_fault");
-  if (!last || last->fault.empty()) {
-    j.null();
-  } else {
-    j.value(last->fault);
-  }
+  write_last_fault(j, last);
   if (text) j.key("text").value(status_line(slot, cfg));
+  j.end_object();
+  return j.str();
+}
+
+std::string subscribe_answer(const config::Config& cfg, double rate_hz) {
+  JsonWriter j;
+  j.begin_object().key("ok").value(true).key("subscribed").value(true);
+  j.key("rate_hz").value(rate_hz);
+  j.key("limits").begin_object();
+  j.key("v_m_v").value(cfg.amplifiers.motor.limit_v);
+  j.key("v_p_v").value(cfg.amplifiers.pzt.limit_v);
+  j.key("theta_deg").value(cfg.supervisor.theta_limit_deg);
+  j.end_object().end_object();
+  return j.str();
+}
+
+std::string stream_event(const RunSlot& slot, const config::Config& cfg, std::uint64_t dropped) {
+  JsonWriter j;
+  j.begin_object().key("event").value("sample");
+  j.key("state").value(to_string(slot.state()));
+  if (slot.job() && slot.loop() != nullptr) {
+    write_job_json(j, "job", *slot.job());
+    write_progress(j, slot, cfg);
+    j.end_object();
+  } else {
+    j.key("job").null();
+  }
+  write_last_fault(j, slot.last());
+  j.key("dropped").value(static_cast<unsigned long long>(dropped));
   j.end_object();
   return j.str();
 }

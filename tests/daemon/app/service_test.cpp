@@ -21,6 +21,7 @@
 #include <variant>
 
 #include "flexctl/app/client.hpp"
+#include "flexctl/app/control_socket.hpp"
 #include "flexctl/app/json_reader.hpp"
 #include "flexctl/app/service_protocol.hpp"
 #include "flexctl/app/setup.hpp"
@@ -175,6 +176,21 @@ TEST(ParseRequest, ErrorAnswersAreObjectsWithACodeAndAMessage) {
 }
 
 // --- watchdog rule -----------------------------------------------------------------------------
+
+TEST(ParseRequest, SubscribeTakesAnOptionalRateWithinBounds) {
+  const Request d = as_request(parse_request(R"({"cmd":"subscribe"})"));
+  EXPECT_EQ(d.kind, Request::Kind::kSubscribe);
+  EXPECT_EQ(d.rate_hz, kDefaultStreamRateHz);
+  EXPECT_EQ(as_request(parse_request(R"({"cmd":"subscribe","rate_hz":20})")).rate_hz, 20.0);
+  EXPECT_TRUE(contains(as_error(parse_request(R"({"cmd":"subscribe","rate_hz":0})")),
+                       "rate_hz must be from 1 to 100"));
+  EXPECT_TRUE(contains(as_error(parse_request(R"({"cmd":"subscribe","rate_hz":1000})")),
+                       "rate_hz must be from 1 to 100"));
+  EXPECT_TRUE(contains(as_error(parse_request(R"({"cmd":"subscribe","rate_hz":"fast"})")),
+                       "rate_hz must be a number"));
+  EXPECT_TRUE(contains(as_error(parse_request(R"({"cmd":"subscribe","all":true})")),
+                       "subscribe has no member \"all\""));
+}
 
 TEST(WatchdogRule, IdleAlwaysPingsActiveOnlyWhenTheHeartbeatAdvanced) {
   WatchdogRule rule;
@@ -604,6 +620,141 @@ TEST(Server, NotifiesReadyAndPingsTheWatchdog) {
   EXPECT_TRUE(notify.wait_for("STOPPING=1"));
   ::unsetenv("WATCHDOG_USEC");
   ::unsetenv("WATCHDOG_PID");
+}
+
+// --- subscription --------------------------------------------------------------------------
+
+TEST(Server, ASubscriberGetsTheStateAtItsRateAndThenTheRunningJob) {
+  TempDir dir;
+  ServiceOptions opt = test_options(dir);
+  // A subscriber sends no requests: it must outlive the idle timeout.
+  opt.socket.idle_timeout = std::chrono::milliseconds(300);
+  RunningServer server(sim_config(), opt);
+  Conn sub(opt.socket_path);
+  const JsonValue ok = json(sub.ask(R"({"cmd":"subscribe","rate_hz":100})"));
+  ASSERT_TRUE(at(ok, "subscribed")->as_bool());
+  EXPECT_EQ(num_at(ok, "rate_hz"), 100.0);
+  // lab-rig: amplifiers.motor.limit_v 24, amplifiers.pzt.limit_v 200.
+  EXPECT_EQ(num_at(ok, "limits.v_m_v"), 24.0);
+  EXPECT_EQ(num_at(ok, "limits.v_p_v"), 200.0);
+  const JsonValue idle = json(*sub.line());
+  EXPECT_EQ(str_at(idle, "event"), "sample");
+  EXPECT_EQ(str_at(idle, "state"), "idle");
+  EXPECT_TRUE(at(idle, "job")->is_null());
+  EXPECT_EQ(num_at(idle, "dropped"), 0.0);
+
+  Conn ctl(opt.socket_path);
+  const JsonValue run =
+      json(ctl.ask(R"({"cmd":"run","scheme":"MP","setpoint_deg":20,"duration_s":1})"));
+  ASSERT_TRUE(at(run, "ok")->as_bool()) << str_at(run, "error.message");
+  // Events follow the job: its id, then samples that advance, the setpoint it follows.
+  double last_sample = -1.0;
+  int advancing = 0;
+  ASSERT_TRUE(eventually([&] {
+    const JsonValue e = json(*sub.line());
+    if (str_at(e, "state") != "running") return false;
+    EXPECT_EQ(num_at(e, "job.id"), num_at(run, "job.id"));
+    EXPECT_EQ(num_at(e, "job.setpoint_deg"), 20.0);
+    const double sample = num_at(e, "job.progress.sample");
+    if (sample > last_sample) ++advancing;
+    last_sample = sample;
+    return advancing >= 5;
+  }));
+  // Still subscribed after three idle timeouts, and back to idle when the run ends.
+  std::this_thread::sleep_for(std::chrono::milliseconds(900));
+  ASSERT_TRUE(eventually([&] {
+    const auto l = sub.line();
+    return l && str_at(json(*l), "state") == "idle" && at(json(*l), "job")->is_null();
+  }));
+  // Requests on a subscribed connection are still answered, among the events.
+  sub.send("{\"cmd\":\"subscribe\",\"rate_hz\":0}\n");
+  std::string answer;
+  ASSERT_TRUE(eventually([&] {
+    answer = *sub.line();
+    return !contains(answer, "\"event\"");
+  }));
+  EXPECT_EQ(error_code(answer), "bad_request");
+}
+
+/// A ControlSocket served on the test's own thread, for the subscriber limits.
+struct DirectSocket {
+  explicit DirectSocket(const TempDir& dir, SocketLimits limits)
+      : socket(dir.path() / "s.sock", limits) {}
+  void poll(int times, const EventSource& events) {
+    const LineHandler handler = [](std::string_view line, Session& session) {
+      if (line == "subscribe") session.subscribe(std::chrono::milliseconds(1));
+      return std::string("ok");
+    };
+    for (int i = 0; i < times; ++i) {
+      (void)socket.poll_once(std::chrono::milliseconds(2), {}, handler, events);
+    }
+  }
+  ControlSocket socket;
+};
+
+TEST(ControlSocket, ASubscriberThatNeverReadsLosesEventsAndIsDroppedAfterTheStallBound) {
+  TempDir dir;
+  SocketLimits limits;
+  limits.max_stream_backlog = 4096;
+  limits.stream_stall_timeout = std::chrono::milliseconds(100);
+  DirectSocket ds(dir, limits);
+  // Large events fill the kernel's buffers after a few dozen.
+  const std::string big(8192, 'e');
+  std::uint64_t made = 0;
+  const EventSource events = [&](std::uint64_t) {
+    ++made;
+    return big;
+  };
+  Conn quiet(dir.path() / "s.sock");
+  quiet.send("subscribe\n");
+  Conn other(dir.path() / "s.sock");
+  ASSERT_TRUE(eventually([&] {
+    ds.poll(1, events);
+    return ds.socket.stalled_dropped() == 1;
+  }));
+  EXPECT_GT(ds.socket.events_dropped(), 0u);
+  EXPECT_GT(made, 0u);
+  EXPECT_EQ(ds.socket.clients(), 1u);  // the other connection keeps its place
+  EXPECT_EQ(ds.socket.subscribers(), 0u);
+  // The quiet client finds its connection closed after what had been sent: the answer, then
+  // whole events only.
+  EXPECT_EQ(*quiet.line(), "ok");
+  std::size_t received = 0;
+  while (const std::optional<std::string> l = quiet.line()) {
+    EXPECT_EQ(*l, big);
+    ++received;
+  }
+  EXPECT_LT(received, made);
+}
+
+TEST(ControlSocket, ASubscriberThatCatchesUpIsToldHowManyEventsItLost) {
+  TempDir dir;
+  SocketLimits limits;
+  limits.max_stream_backlog = 4096;
+  limits.stream_stall_timeout = std::chrono::seconds(30);  // it pauses, it does not stall
+  DirectSocket ds(dir, limits);
+  const std::string big(8192, 'e');
+  const EventSource events = [&](std::uint64_t dropped) {
+    return "dropped " + std::to_string(dropped) + " " + big;
+  };
+  Conn slow(dir.path() / "s.sock");
+  slow.send("subscribe\n");
+  ASSERT_TRUE(eventually([&] {
+    ds.poll(1, events);
+    return ds.socket.events_dropped() >= 10;
+  }));
+  EXPECT_EQ(ds.socket.subscribers(), 1u);
+  // Now it reads: the events after the pause carry the count of those it missed.
+  std::thread server([&] { ds.poll(2000, events); });
+  std::uint64_t seen = 0;
+  ASSERT_EQ(*slow.line(), "ok");
+  for (int i = 0; i < 1000 && seen == 0; ++i) {
+    const auto l = slow.line();
+    ASSERT_TRUE(l.has_value());
+    seen = std::stoull(l->substr(8, l->find(' ', 8) - 8));
+  }
+  server.join();
+  EXPECT_GE(seen, 10u);
 }
 
 }  // namespace

@@ -11,6 +11,7 @@
 
 #include <chrono>
 #include <cstddef>
+#include <cstdint>
 #include <filesystem>
 #include <functional>
 #include <span>
@@ -38,11 +39,34 @@ struct SocketLimits {
   std::chrono::milliseconds idle_timeout{10000};
   /// The answer to a line longer than max_line_bytes (the protocol's error object).
   std::string overlong_answer = "error: request too long";
+  /// A subscriber's queue: events it has not read, at most [bytes]. Past it each new event is
+  /// dropped and counted instead of queued, so a slow reader costs a bounded buffer.
+  std::size_t max_stream_backlog = 64 * 1024;
+  /// A subscriber whose queue stays full this long is dropped (it has stopped reading).
+  std::chrono::milliseconds stream_stall_timeout{2000};
+};
+
+/// What a handler may do to the connection whose line it answers.
+class Session {
+ public:
+  /// From now on the connection also receives an event line every `period` (see
+  /// ControlSocket::poll_once); it no longer times out for want of requests. A later call
+  /// changes the period.
+  void subscribe(std::chrono::microseconds period) noexcept { period_ = period; }
+  /// The period set by subscribe, or 0 when the connection is no subscriber.
+  [[nodiscard]] std::chrono::microseconds period() const noexcept { return period_; }
+
+ private:
+  std::chrono::microseconds period_{0};
 };
 
 /// Answers one complete request line (without its newline) with one answer line (without its
 /// newline).
-using LineHandler = std::function<std::string(std::string_view line)>;
+using LineHandler = std::function<std::string(std::string_view line, Session& session)>;
+
+/// The next event line (without its newline) for a subscriber that has had `dropped` events
+/// dropped so far.
+using EventSource = std::function<std::string(std::uint64_t dropped)>;
 
 /// The listening socket and its clients.
 ///
@@ -62,14 +86,23 @@ class ControlSocket {
   /// Waits at most `timeout` for activity on the socket or for one of `extra_fds` to become
   /// readable; accepts newcomers, reads what clients sent, answers every complete line through
   /// `handler` (an over-long line is answered with an error and skipped), sends what is
-  /// pending, and drops clients that hung up, timed out or left too much unread. Returns, per
-  /// entry of `extra_fds`, whether it is readable.
+  /// pending, and drops clients that hung up, timed out or left too much unread. Every
+  /// subscriber whose period has come gets the line of `events` (when given): queued, or
+  /// dropped and counted when its queue is full; a subscriber stalled longer than
+  /// `stream_stall_timeout` is dropped. The wait is shortened to the next subscriber's event.
+  /// Returns, per entry of `extra_fds`, whether it is readable.
   /// @throws std::runtime_error when poll itself fails.
   std::vector<bool> poll_once(std::chrono::milliseconds timeout, std::span<const int> extra_fds,
-                              const LineHandler& handler);
+                              const LineHandler& handler, const EventSource& events = {});
 
   /// Connections held now.
   [[nodiscard]] std::size_t clients() const noexcept { return clients_.size(); }
+  /// Subscribers among them.
+  [[nodiscard]] std::size_t subscribers() const noexcept;
+  /// Events dropped for slow subscribers since the socket opened, and subscribers dropped for
+  /// stalling (the service logs them).
+  [[nodiscard]] std::uint64_t events_dropped() const noexcept { return events_dropped_; }
+  [[nodiscard]] std::uint64_t stalled_dropped() const noexcept { return stalled_dropped_; }
   [[nodiscard]] const std::filesystem::path& path() const noexcept { return path_; }
 
  private:
@@ -81,6 +114,11 @@ class ControlSocket {
     bool discarding = false;         // inside an over-long line: drop bytes until its newline
     Clock::time_point line_start;    // first byte of the line now being received
     Clock::time_point last_request;  // connection, or the last complete line
+    Session session;                 // a subscriber when session.period() > 0
+    Clock::time_point next_event;    // a subscriber's next event is due
+    std::uint64_t dropped = 0;       // a subscriber's events dropped for a full queue
+    bool stalled = false;            // the queue was full at the last event
+    Clock::time_point stalled_since;
   };
 
   void accept_clients();
@@ -91,6 +129,11 @@ class ControlSocket {
   /// Sends what is pending without blocking. False: drop the client.
   static bool flush_client(Client& cl);
   [[nodiscard]] bool timed_out(const Client& cl, Clock::time_point now) const;
+  /// Queues (or drops) the events that are due. False: drop the stalled subscriber.
+  bool stream_to(Client& cl, Clock::time_point now, const EventSource& events);
+  /// How long until the next subscriber's event, at most `cap`.
+  [[nodiscard]] std::chrono::milliseconds until_next_event(std::chrono::milliseconds cap,
+                                                           Clock::time_point now) const;
   void drop(std::size_t i) noexcept;
 
   std::filesystem::path path_;
@@ -98,6 +141,8 @@ class ControlSocket {
   int listen_fd_ = -1;
   std::vector<Client> clients_;
   std::vector<::pollfd> fds_;
+  std::uint64_t events_dropped_ = 0;
+  std::uint64_t stalled_dropped_ = 0;
 };
 
 }  // namespace flexctl::app

@@ -23,6 +23,11 @@ inline constexpr int kProtocolVersion = 1;
 /// Longest request line [bytes], the newline excluded.
 inline constexpr std::size_t kMaxRequestBytes = 1024;
 
+/// The stream rate a `subscribe` without `rate_hz` gets [Hz].
+inline constexpr double kDefaultStreamRateHz = 50.0;
+/// The highest stream rate a subscriber may ask for [Hz] (the loop's 100 Hz at most).
+inline constexpr double kMaxStreamRateHz = 100.0;
+
 /// What went wrong with a request, as `error.code` in the answer.
 enum class ErrorCode : std::uint8_t {
   kBadRequest,  ///< not a request of this protocol: syntax, unknown command or member, bad value
@@ -44,7 +49,15 @@ struct ProtocolError {
 
 /// One parsed request.
 struct Request {
-  enum class Kind : std::uint8_t { kHello, kStatus, kRun, kIdentify, kStop, kSetpoint };
+  enum class Kind : std::uint8_t {
+    kHello,
+    kStatus,
+    kRun,
+    kIdentify,
+    kStop,
+    kSetpoint,
+    kSubscribe
+  };
   Kind kind = Kind::kStatus;
   mpc::SchemeKind scheme = mpc::SchemeKind::kMP;  ///< kRun
   /// kRun: joint-angle setpoint [deg] (empty: motion.setpoint_deg); kSetpoint: the new one.
@@ -53,6 +66,7 @@ struct Request {
   std::string model;        ///< kRun: model file, `latest`, or empty for the exact models
   bool force = false;       ///< kRun: arm a tuning the analysis predicts unstable
   bool text = false;        ///< kStatus: also a `text` member, one line for people
+  double rate_hz = kDefaultStreamRateHz;  ///< kSubscribe: events a second [Hz]
 };
 
 /// Parses one line without its newline (a trailing `\r` is accepted): a JSON object with a

@@ -5,6 +5,7 @@
 /// the running job's progress, the last job's summary) and `hello`; and the one line for people
 /// that `flexctl status` prints. Not real-time safe.
 
+#include <cstdint>
 #include <string>
 
 #include "flexctl/app/run_slot.hpp"
@@ -22,6 +23,18 @@ namespace flexctl::app {
 /// The `hello` answer: `{"ok":true,"protocol":1,"server":"flexctl <version> (<revision>)",
 /// "backend","state"}`.
 [[nodiscard]] std::string hello_answer(const RunSlot& slot, const config::Config& cfg);
+
+/// The answer to `subscribe`: `{"ok":true,"subscribed":true,"rate_hz","limits":{"v_m_v",
+/// "v_p_v","theta_deg"}}`, the limits the page draws (amplifier limits [V], supervisor angle
+/// limit [deg]).
+[[nodiscard]] std::string subscribe_answer(const config::Config& cfg, double rate_hz);
+
+/// One event of the stream: `{"event":"sample","state","job":{...,"progress":{...}} or null,
+/// "last_fault","dropped"}`, the job and progress exactly as `status` writes them, sampled from
+/// the loop's published snapshot (never from the loop thread). `dropped`: the events this
+/// subscriber lost to a full queue so far.
+[[nodiscard]] std::string stream_event(const RunSlot& slot, const config::Config& cfg,
+                                       std::uint64_t dropped);
 
 /// A job as answers show it: opens `key: {"id","kind","scheme","setpoint_deg","duration_s",
 /// "run_dir","model"` in the open object of `w` and leaves it open for the caller's members.
