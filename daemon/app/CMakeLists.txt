@@ -30,6 +30,8 @@ add_library(flexctl_app
   src/cmd_identify.cpp
   src/cmd_daq_info.cpp
   src/cmd_serve.cpp
+  src/web.cpp
+  src/cmd_web.cpp
 )
 add_library(flexctl::app ALIAS flexctl_app)
 target_include_directories(flexctl_app PUBLIC
@@ -46,7 +48,13 @@ if(FLEXCTL_WITH_COMEDI)
 else()
   target_compile_definitions(flexctl_app PRIVATE FLEXCTL_HAVE_COMEDI=0)
 endif()
+# flexctl web: Debian's cpp-httplib (a shared library; its CPPHTTPLIB_* options come with it).
+pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
+target_link_libraries(flexctl_app PRIVATE PkgConfig::HTTPLIB)
+install(DIRECTORY ${PROJECT_SOURCE_DIR}/web/ DESTINATION ${CMAKE_INSTALL_DATADIR}/flexctl/web)
 target_compile_definitions(flexctl_app PRIVATE
+  FLEXCTL_SOURCE_WEB_DIR="${PROJECT_SOURCE_DIR}/web"
+  FLEXCTL_INSTALLED_WEB_DIR="${CMAKE_INSTALL_FULL_DATADIR}/flexctl/web"
   FLEXCTL_SOURCE_TOOLS_DIR="${PROJECT_SOURCE_DIR}/tools"
   FLEXCTL_INSTALLED_TOOLS_DIR="${CMAKE_INSTALL_FULL_DATADIR}/flexctl/tools")
 

@@ -20,8 +20,7 @@ std::string errno_text(int err) { return std::strerror(err); }
 
 }  // namespace
 
-std::string client_request(const std::filesystem::path& socket_path, std::string_view line,
-                           std::chrono::milliseconds timeout) {
+int connect_service(const std::filesystem::path& socket_path, std::chrono::milliseconds timeout) {
   const std::string path = socket_path.string();
   sockaddr_un addr{};
   addr.sun_family = AF_UNIX;
@@ -33,12 +32,9 @@ std::string client_request(const std::filesystem::path& socket_path, std::string
   std::memcpy(addr.sun_path, path.c_str(), path.size() + 1);
   const int fd = ::socket(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0);
   if (fd < 0) throw std::runtime_error("socket: " + errno_text(errno));
-  struct Closer {
-    int fd;
-    ~Closer() { ::close(fd); }
-  } closer{fd};
   if (::connect(fd, reinterpret_cast<const sockaddr*>(&addr), sizeof addr) != 0) {
     const int err = errno;
+    ::close(fd);
     if (err == ENOENT || err == ECONNREFUSED || err == ENOTDIR) {
       throw NoDaemonError("no flexctl serve listens on " + path + " (" + errno_text(err) +
                           "); start the service, or check --socket / FLEXCTL_SOCKET");
@@ -54,6 +50,17 @@ std::string client_request(const std::filesystem::path& socket_path, std::string
   tv.tv_usec = static_cast<suseconds_t>((timeout.count() % 1000) * 1000);
   ::setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
   ::setsockopt(fd, SOL_SOCKET, SO_SNDTIMEO, &tv, sizeof tv);
+  return fd;
+}
+
+std::string client_request(const std::filesystem::path& socket_path, std::string_view line,
+                           std::chrono::milliseconds timeout) {
+  const std::string path = socket_path.string();
+  const int fd = connect_service(socket_path, timeout);
+  struct Closer {
+    int fd;
+    ~Closer() { ::close(fd); }
+  } closer{fd};
   std::string req(line);
   req += '\n';
   std::size_t sent = 0;

@@ -220,6 +220,22 @@ int main(int argc, char** argv) {
   setpoint->add_option("--socket", client_opt.socket, socket_help);
   setpoint->add_flag("--json", client_opt.json, "Print the JSON answer");
 
+  flexctl::app::WebCommandOptions web_opt;
+  CLI::App* web = app.add_subcommand(
+      "web", "Serve the live view of the rig to a browser (a bridge to flexctl serve's socket)");
+  web->add_option("--listen", web_opt.listen, "ADDR:PORT to listen on")
+      ->default_val(web_opt.listen);
+  web->add_option("--socket", web_opt.socket, socket_help);
+  web->add_option("--assets", web_opt.assets,
+                  "Folder of the page (default: the source tree's web/, else the installed one)");
+  web->add_option("--chartjs", web_opt.chartjs,
+                  "Folder of chart.min.js (default: /usr/share/javascript/chart.js)");
+  web->add_option("--token-file", web_opt.token_file,
+                  "Where to write the control token (default: $FLEXCTL_RUNTIME_DIR/web.token)");
+  web->add_option("--rate", web_opt.rate_hz, "Events a second from the service [Hz]")
+      ->check(CLI::Range(1.0, 100.0))
+      ->default_val(web_opt.rate_hz);
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
@@ -261,6 +277,7 @@ int main(int argc, char** argv) {
     if (status->parsed()) return flexctl::app::cmd_status(client_opt);
     if (stop->parsed()) return flexctl::app::cmd_stop(client_opt);
     if (setpoint->parsed()) return flexctl::app::cmd_setpoint(client_opt);
+    if (web->parsed()) return flexctl::app::cmd_web(web_opt);
     spdlog::error("no subcommand ran");
     return kExitUsage;
   } catch (const flexctl::config::ConfigError& e) {

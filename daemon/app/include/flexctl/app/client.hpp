@@ -36,6 +36,12 @@ class ServiceError : public std::runtime_error {
 /// else `fallback` (empty: none, the command runs locally).
 [[nodiscard]] std::string socket_path_from(const std::string& option, const std::string& fallback);
 
+/// Connects to the daemon's socket; receives and sends time out after `timeout`. Returns the
+/// connected descriptor, which the caller closes.
+/// @throws NoDaemonError, std::invalid_argument, std::runtime_error as client_request does.
+[[nodiscard]] int connect_service(const std::filesystem::path& socket_path,
+                                  std::chrono::milliseconds timeout);
+
 /// Sends one request line to the daemon and returns its answer line (without the newline).
 /// @throws NoDaemonError when no daemon listens on `socket_path` (the message names it),
 /// std::invalid_argument for a socket path that cannot be one, std::runtime_error when the
