@@ -7,7 +7,7 @@ const WINDOW_S = 30;            // strip chart window [s]
 const TOKEN_KEY = 'flexctl-token';
 
 // What the browser test reads: redraw count, the newest values drawn, events seen.
-window.flexctl = { redraws: 0, events: 0, latest: null, state: null, limits: null };
+window.flexctl = { redraws: 0, events: 0, latest: null, state: null, limits: null, trail: [] };
 
 function token() { return localStorage.getItem(TOKEN_KEY) || ''; }
 function setTokenState() {
@@ -117,6 +117,8 @@ function onEvent(ev) {
   window.flexctl.pending = { sample: p.sample, t_s: t, theta_deg: p.theta_deg,
                              setpoint_deg: p.setpoint_deg, vibration_v: p.vibration_v,
                              v_m: p.u_applied_v[0], v_p: p.u_applied_v[1], job: job.id };
+  window.flexctl.trail.push(window.flexctl.pending);
+  if (window.flexctl.trail.length > 200) window.flexctl.trail.shift();
   dirty = true;
 }
 

@@ -1,5 +1,5 @@
 #!/bin/sh
-# Checks the configured flexctl.service with systemd's own tools, ExecStart pointing at the
+# Checks a configured unit (flexctl.service, flexctl-web.service) with systemd's own tools, ExecStart pointing at the
 # built binary (so `verify` finds the executables):
 #   check_unit.sh verify   UNIT INSTALLED_BIN BUILT_BIN
 #   check_unit.sh security UNIT INSTALLED_BIN BUILT_BIN MAX_EXPOSURE
@@ -9,21 +9,22 @@ set -eu
 mode=$1 unit=$2 installed=$3 built=$4
 dir=$(mktemp -d)
 trap 'rm -rf "$dir"' EXIT
+name=$(basename "$unit")
 # Every "<bindir>/flexctl " (ExecStart, ExecStopPost) becomes the built binary.
-sed "s|$installed |$built |g" "$unit" > "$dir/flexctl.service"
-if ! grep -q "^ExecStart=$built " "$dir/flexctl.service"; then
+sed "s|$installed |$built |g" "$unit" > "$dir/$name"
+if ! grep -q "^ExecStart=$built " "$dir/$name"; then
   echo "ExecStart of $unit does not start $installed" >&2
   exit 1
 fi
 cd "$dir"
 case $mode in
   verify)
-    if ! out=$(systemd-analyze verify --man=no "$dir/flexctl.service" 2>&1); then
+    if ! out=$(systemd-analyze verify --man=no "$dir/$name" 2>&1); then
       printf '%s\n' "$out" >&2
       echo "systemd-analyze verify failed" >&2
       exit 1
     fi
-    if printf '%s\n' "$out" | grep -q 'flexctl.service'; then
+    if printf '%s\n' "$out" | grep -q "$name"; then
       printf '%s\n' "$out" >&2
       echo "systemd-analyze verify reported diagnostics for the unit" >&2
       exit 1
@@ -32,7 +33,7 @@ case $mode in
     ;;
   security)
     max=$5
-    out=$(systemd-analyze security --offline=yes --no-pager "$dir/flexctl.service" 2>&1) || true
+    out=$(systemd-analyze security --offline=yes --no-pager "$dir/$name" 2>&1) || true
     line=$(printf '%s\n' "$out" | grep 'Overall exposure level' || true)
     if [ -z "$line" ]; then
       printf '%s\n' "$out" >&2
