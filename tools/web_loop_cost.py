@@ -60,14 +60,7 @@ class SseViewer:
 
 class BrowserViewer:
     def __init__(self, port):
-        from selenium import webdriver
-        from selenium.webdriver.chrome.service import Service
-        opts = webdriver.ChromeOptions()
-        opts.binary_location = "/usr/bin/chromium"
-        for a in ("--headless=new", "--no-sandbox", "--disable-dev-shm-usage",
-                  "--window-size=1400,900"):
-            opts.add_argument(a)
-        self.driver = webdriver.Chrome(service=Service("/usr/bin/chromedriver"), options=opts)
+        self.driver = web_test.headless_chromium()
         self.driver.get("http://127.0.0.1:%d/" % port)
         web_test.wait_for(lambda: self.driver.execute_script("return window.flexctl.limits"),
                           "the page's stream")

@@ -82,8 +82,14 @@ function push(ds, x, y) {
 
 function setText(id, text) { document.getElementById(id).textContent = text; }
 
+let lastState = null;
+
 function onEvent(ev) {
   window.flexctl.events++;
+  if (ev.state !== lastState) {
+    if (lastState === 'running' || lastState === 'stopping') loadRuns();
+    lastState = ev.state;
+  }
   window.flexctl.state = ev.state || 'disconnected';
   const stateBadge = document.getElementById('state');
   stateBadge.textContent = window.flexctl.state;
@@ -154,6 +160,43 @@ function connect() {
   es.onerror = () => { conn.textContent = 'reconnecting'; conn.className = 'badge bad'; };
 }
 connect();
+
+function fmt(v, digits) { return typeof v === 'number' ? v.toFixed(digits) : '-'; }
+
+// The past runs: their metrics and files, newest first; fetched at load and when a job ends.
+async function loadRuns() {
+  const r = await fetch('/api/runs');
+  if (!r.ok) {  // e.g. 429 while something else floods the bridge: ask again shortly
+    setTimeout(loadRuns, 1000);
+    return;
+  }
+  const body = document.querySelector('#runs tbody');
+  body.textContent = '';
+  for (const run of (await r.json()).runs) {
+    const m = run.metrics && run.metrics.runs ? run.metrics.runs[0] : {};
+    const tr = document.createElement('tr');
+    const cells = [run.name, run.run ? run.run.exit || 'running' : '-', fmt(m.theta_final_deg, 2),
+                   fmt(m.rotation_time_s, 2), fmt(m.damping_ratio_pct, 1), fmt(m.motor_v_peak, 2),
+                   fmt(m.pzt_v_peak, 1)];
+    for (const c of cells) {
+      const td = document.createElement('td');
+      td.textContent = c;
+      tr.appendChild(td);
+    }
+    const files = document.createElement('td');
+    for (const f of run.files) {
+      const a = document.createElement('a');
+      a.href = '/runs/' + encodeURIComponent(run.name) + '/' + encodeURIComponent(f);
+      a.textContent = f;
+      if (f.endsWith('.csv')) a.download = run.name + '-' + f;
+      files.appendChild(a);
+    }
+    tr.appendChild(files);
+    body.appendChild(tr);
+  }
+  window.flexctl.runs = document.querySelectorAll('#runs tbody tr').length;
+}
+loadRuns();
 
 async function control(path, body) {
   const headers = { 'Content-Type': 'application/json', 'X-Flexctl': '1' };

@@ -34,7 +34,7 @@ def wait_for(pred, what, guard=HANG_GUARD_S):
         v = pred()
         if v:
             return v
-        time.sleep(0.05)
+        time.sleep(0.2)  # a few requests a second: well under the bridge's rate limit
     raise AssertionError("timed out waiting for " + what)
 
 
@@ -52,6 +52,7 @@ class Rig:
                                   "--set", "loop.realtime=best_effort"], env, "serve.log")
         wait_for(lambda: os.path.exists(self.sock), "the service's socket")
         self.web = self._start([flexctl, "web", "--socket", self.sock,
+                                "--runs-dir", os.path.join(self.dir, "state", "runs"),
                                 "--listen", "127.0.0.1:%d" % self.port], env, "web.log")
         self.token_file = os.path.join(self.dir, "web.token")
         wait_for(lambda: self._up(), "flexctl web")
@@ -198,11 +199,27 @@ def http_checks(rig):
            % (last["exit"], last["loop"]["telemetry_dropped"]))
     stalled.close()
 
+    # The past runs: listed with their metrics, their files served, nothing outside them.
+    code, data = rig.request("GET", "/api/runs")
+    runs = json.loads(data)["runs"]
+    expect(code == 200 and len(runs) == 1 and runs[0]["run"]["exit"] == "duration_elapsed"
+           and runs[0]["metrics"]["runs"][0]["scheme"] == "MP",
+           "the past run is listed with its run.json and metrics")
+    expect("telemetry.csv" in runs[0]["files"], "the run's files are listed")
+    code, data = rig.request("GET", "/runs/%s/telemetry.csv" % runs[0]["name"])
+    expect(code == 200 and data.startswith(b"# flexctl serve run MP"),
+           "the run's CSV downloads")
+    for path in ("/runs/../web.token", "/runs/%2e%2e/web.token", "/../web.token"):
+        code, data = rig.request("GET", path)
+        expect(code in (400, 404) and rig.token.encode() not in data,
+               "%s does not leave the served folders (%d)" % (path, code))
 
-def browser_checks(rig, screenshot):
+
+def headless_chromium():
+    """Debian's Chromium through its chromedriver (no selenium-manager in the package);
+    --no-sandbox because CI runs as root."""
     from selenium import webdriver
     from selenium.webdriver.chrome.service import Service
-    from selenium.webdriver.common.by import By
 
     opts = webdriver.ChromeOptions()
     opts.binary_location = "/usr/bin/chromium"
@@ -210,7 +227,13 @@ def browser_checks(rig, screenshot):
               "--window-size=1400,900"):
         opts.add_argument(a)
     opts.set_capability("goog:loggingPrefs", {"browser": "ALL"})
-    driver = webdriver.Chrome(service=Service("/usr/bin/chromedriver"), options=opts)
+    return webdriver.Chrome(service=Service("/usr/bin/chromedriver"), options=opts)
+
+
+def browser_checks(rig, screenshot):
+    from selenium.webdriver.common.by import By
+
+    driver = headless_chromium()
     try:
         base = "http://127.0.0.1:%d/" % rig.port
         driver.get(base + "#token=" + rig.token)
@@ -267,7 +290,8 @@ def browser_checks(rig, screenshot):
         page_rows = driver.execute_script("return window.flexctl.trail")
 
         # Without the token the controls are refused (403), and stop still works.
-        driver.execute_script("localStorage.removeItem('flexctl-token')")
+        driver.execute_script("localStorage.removeItem('flexctl-token');"
+                              "window.flexctl.lastControl = null")
         driver.find_element(By.ID, "btn-identify").click()
         wait_for(lambda: driver.execute_script("return window.flexctl.lastControl"), "an answer")
         expect(driver.execute_script("return window.flexctl.lastControl.status") == 403,
@@ -280,6 +304,11 @@ def browser_checks(rig, screenshot):
         last = wait_for(lambda: rig.status().get("last_run"), "the end of the run")
         expect(last["exit"] == "stop_requested" and last["outputs_zeroed"],
                "stop from the page ends the run with the outputs zeroed")
+        wait_for(lambda: driver.execute_script("return window.flexctl.runs") == 1,
+                 "the past run on the page")
+        link = driver.find_element(By.CSS_SELECTOR, "#runs a[download]")
+        expect(link.get_attribute("href").endswith("/telemetry.csv"),
+               "the page lists the past run with its CSV to download")
 
         # The telemetry agrees: the page's values at its sample, the new setpoint, 0 V at the end.
         with open(os.path.join(last["run_dir"], "telemetry.csv")) as f:

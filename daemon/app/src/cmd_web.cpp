@@ -34,6 +34,7 @@ int cmd_web(const WebCommandOptions& opt) {
   w.assets_dir = assets_dir(opt.assets);
   if (!opt.chartjs.empty()) w.chartjs_dir = opt.chartjs;
   w.token_file = opt.token_file;
+  w.runs_dir = opt.runs_dir;
   w.stream_rate_hz = opt.rate_hz;
   // Blocked before the bridge starts its threads, so they inherit the mask and only the
   // waiter below takes the signals.

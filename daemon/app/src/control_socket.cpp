@@ -166,7 +166,8 @@ bool ControlSocket::timed_out(const Client& cl, Clock::time_point now) const {
 
 std::size_t ControlSocket::subscribers() const noexcept {
   std::size_t n = 0;
-  for (const Client& cl : clients_) if (cl.session.period().count() > 0) ++n;
+  for (const Client& cl : clients_)
+    if (cl.session.period().count() > 0) ++n;
   return n;
 }
 
@@ -211,8 +212,7 @@ std::chrono::milliseconds ControlSocket::until_next_event(std::chrono::milliseco
 
 std::vector<bool> ControlSocket::poll_once(std::chrono::milliseconds timeout,
                                            std::span<const int> extra_fds,
-                                           const LineHandler& handler,
-                                           const EventSource& events) {
+                                           const LineHandler& handler, const EventSource& events) {
   if (events) timeout = until_next_event(timeout, Clock::now());
   fds_.clear();
   for (const int fd : extra_fds) fds_.push_back({fd, POLLIN, 0});  // poll ignores fd -1

@@ -232,6 +232,9 @@ int main(int argc, char** argv) {
                   "Folder of chart.min.js (default: /usr/share/javascript/chart.js)");
   web->add_option("--token-file", web_opt.token_file,
                   "Where to write the control token (default: $FLEXCTL_RUNTIME_DIR/web.token)");
+  web->add_option("--runs-dir", web_opt.runs_dir,
+                  "The service's runs/ to list and serve, read-only")
+      ->default_val(web_opt.runs_dir);
   web->add_option("--rate", web_opt.rate_hz, "Events a second from the service [Hz]")
       ->check(CLI::Range(1.0, 100.0))
       ->default_val(web_opt.rate_hz);

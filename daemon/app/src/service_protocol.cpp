@@ -159,8 +159,8 @@ std::variant<Request, ProtocolError> parse_request(std::string_view line) {
       if (auto* e = std::get_if<ProtocolError>(&r)) return *e;
       if (const auto& rv = std::get<std::optional<double>>(r)) {
         if (!(*rv >= 1.0 && *rv <= kMaxStreamRateHz)) {
-          return bad("rate_hz must be from 1 to " + std::to_string(static_cast<int>(kMaxStreamRateHz)) +
-                     " events a second");
+          return bad("rate_hz must be from 1 to " +
+                     std::to_string(static_cast<int>(kMaxStreamRateHz)) + " events a second");
         }
         req.rate_hz = *rv;
       }

@@ -13,6 +13,7 @@
 #include <condition_variable>
 #include <cstring>
 #include <deque>
+#include <functional>
 #include <mutex>
 #include <stdexcept>
 #include <thread>
@@ -152,7 +153,8 @@ void write_token_file(const std::filesystem::path& path, const std::string& toke
   if (std::fclose(f) != 0 || !ok) {
     throw std::runtime_error("writing the token file " + tmp.string() + " failed");
   }
-  if (::chmod(tmp.c_str(), 0640) != 0 || ::chown(tmp.c_str(), static_cast<uid_t>(-1), ds.st_gid) != 0) {
+  if (::chmod(tmp.c_str(), 0640) != 0 ||
+      ::chown(tmp.c_str(), static_cast<uid_t>(-1), ds.st_gid) != 0) {
     spdlog::warn("cannot give {} mode 0640 and the group of {} (gid {}): {}", tmp.string(),
                  dir.string(), ds.st_gid, errno_text(errno));
   }
@@ -215,6 +217,55 @@ std::string control_line(std::string_view cmd, const std::string& body, Request:
     return {};
   }
   return line;
+}
+
+/// Past runs listed at most [runs], newest first; a run file embedded at most [bytes].
+constexpr std::size_t kMaxListedRuns = 50;
+constexpr std::uintmax_t kMaxEmbeddedFile = 64 * 1024;
+
+/// A small JSON file of a run, checked to be JSON before it is embedded; else null.
+std::string json_file_or_null(const std::filesystem::path& p) {
+  std::error_code ec;
+  const std::uintmax_t size = std::filesystem::file_size(p, ec);
+  if (ec || size > kMaxEmbeddedFile) return "null";
+  std::string text(static_cast<std::size_t>(size), '\0');
+  FILE* f = std::fopen(p.c_str(), "r");
+  if (f == nullptr) return "null";
+  const std::size_t got = std::fread(text.data(), 1, text.size(), f);
+  std::fclose(f);
+  text.resize(got);
+  const auto parsed =
+      parse_json(text, JsonLimits{.max_depth = 16, .max_items = 1u << 16, .max_bytes = size});
+  return std::holds_alternative<JsonValue>(parsed) ? text : "null";
+}
+
+/// `{"runs":[{"name","run":<run.json>,"metrics":<metrics.json>,"files":[...]}...]}`, newest
+/// first (the names start with their UTC time).
+std::string runs_json(const std::filesystem::path& runs_dir) {
+  std::vector<std::filesystem::path> dirs;
+  std::error_code ec;
+  for (const auto& e : std::filesystem::directory_iterator(runs_dir, ec)) {
+    if (e.is_directory(ec)) dirs.push_back(e.path());
+  }
+  std::sort(dirs.begin(), dirs.end(), std::greater<>());
+  if (dirs.size() > kMaxListedRuns) dirs.resize(kMaxListedRuns);
+  JsonWriter j;
+  j.begin_object().key("runs").begin_array();
+  for (const std::filesystem::path& d : dirs) {
+    j.begin_object().key("name").value(d.filename().string());
+    j.key("run").raw(json_file_or_null(d / "run.json"));
+    j.key("metrics").raw(json_file_or_null(d / "metrics.json"));
+    j.key("files").begin_array();
+    std::vector<std::string> files;
+    for (const auto& f : std::filesystem::directory_iterator(d, ec)) {
+      if (f.is_regular_file(ec)) files.push_back(f.path().filename().string());
+    }
+    std::sort(files.begin(), files.end());
+    for (const std::string& f : files) j.value(f);
+    j.end_array().end_object();
+  }
+  j.end_array().end_object();
+  return j.str();
 }
 
 }  // namespace
@@ -322,8 +373,9 @@ struct WebBridge::Impl {
         while (!hub.quitting()) {
           const ssize_t n = ::recv(fd, chunk, sizeof chunk, 0);
           if (n < 0 && errno == EINTR) continue;
-          if (n <= 0) throw std::runtime_error(n == 0 ? "the service closed the subscription"
-                                                      : "the service went silent");
+          if (n <= 0)
+            throw std::runtime_error(n == 0 ? "the service closed the subscription"
+                                            : "the service went silent");
           buf.append(chunk, static_cast<std::size_t>(n));
           for (std::size_t nl; (nl = buf.find('\n')) != std::string::npos;) {
             std::string ev = buf.substr(0, nl);
@@ -369,8 +421,8 @@ struct WebBridge::Impl {
     const std::string length = req.get_header_value("Content-Length");
     std::size_t n = 0;
     const auto [ptr, ec] = std::from_chars(length.data(), length.data() + length.size(), n);
-    if (!length.empty() && (ec != std::errc() || ptr != length.data() + length.size() ||
-                            n > opt.max_body_bytes)) {
+    if (!length.empty() &&
+        (ec != std::errc() || ptr != length.data() + length.size() || n > opt.max_body_bytes)) {
       reply(res, 413, "too_large",
             "a request body is at most " + std::to_string(opt.max_body_bytes) + " bytes");
       return HR::Handled;
@@ -413,9 +465,8 @@ struct WebBridge::Impl {
     res.set_header("Cache-Control", "no-store");
     try {
       const std::string answer = client_request(opt.socket_path, line);
-      auto parsed = parse_json(answer, JsonLimits{.max_depth = 16,
-                                                  .max_items = 1u << 20,
-                                                  .max_bytes = 16u << 20});
+      auto parsed = parse_json(
+          answer, JsonLimits{.max_depth = 16, .max_items = 1u << 20, .max_bytes = 16u << 20});
       int status = 502;
       if (const auto* v = std::get_if<JsonValue>(&parsed); v != nullptr && v->is_object()) {
         const JsonValue* ok = v->find("ok");
@@ -470,6 +521,19 @@ struct WebBridge::Impl {
       throw std::invalid_argument("cannot serve " + opt.assets_dir.string() + " or " +
                                   opt.chartjs_dir.string());
     }
+    // The run directories, read-only; the library refuses paths that climb out of them.
+    const bool have_runs = !opt.runs_dir.empty() && std::filesystem::is_directory(opt.runs_dir);
+    if (have_runs) {
+      svr.set_file_extension_and_mimetype_mapping("csv", "text/csv");
+      svr.set_file_extension_and_mimetype_mapping("yaml", "text/plain");
+      svr.set_file_extension_and_mimetype_mapping("txt", "text/plain");
+      (void)svr.set_mount_point("/runs", opt.runs_dir.string());
+    }
+    svr.Get("/api/runs", [this, have_runs](const httplib::Request&, httplib::Response& res) {
+      res.set_header("Cache-Control", "no-store");
+      res.set_content(have_runs ? runs_json(opt.runs_dir) : std::string(R"({"runs":[]})"),
+                      "application/json");
+    });
     svr.Get("/api/status", [this](const httplib::Request&, httplib::Response& res) {
       forward(R"({"cmd":"status"})", res);
     });

@@ -118,11 +118,12 @@ struct ClientOptions {
 /// `flexctl web`: the browser view's bridge (web.hpp) until SIGINT/SIGTERM.
 struct WebCommandOptions {
   std::string listen = "127.0.0.1:8080";  ///< ADDR:PORT
-  std::string socket;       ///< --socket; empty: $FLEXCTL_SOCKET, else kDefaultSocketPath
-  std::string assets;       ///< the page's folder; empty: the source tree's, else the installed
-  std::string chartjs;      ///< Chart.js folder; empty: web.hpp's kDefaultChartJsDir
-  std::string token_file;   ///< empty: web.token in the runtime directory
-  double rate_hz = 50.0;    ///< the subscription's rate [Hz]
+  std::string socket;      ///< --socket; empty: $FLEXCTL_SOCKET, else kDefaultSocketPath
+  std::string assets;      ///< the page's folder; empty: the source tree's, else the installed
+  std::string chartjs;     ///< Chart.js folder; empty: web.hpp's kDefaultChartJsDir
+  std::string token_file;  ///< empty: web.token in the runtime directory
+  std::string runs_dir = "/var/lib/flexctl/runs";  ///< the service's runs/, read-only
+  double rate_hz = 50.0;                           ///< the subscription's rate [Hz]
 };
 [[nodiscard]] int cmd_web(const WebCommandOptions& opt);
 

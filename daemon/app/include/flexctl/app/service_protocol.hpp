@@ -49,15 +49,7 @@ struct ProtocolError {
 
 /// One parsed request.
 struct Request {
-  enum class Kind : std::uint8_t {
-    kHello,
-    kStatus,
-    kRun,
-    kIdentify,
-    kStop,
-    kSetpoint,
-    kSubscribe
-  };
+  enum class Kind : std::uint8_t { kHello, kStatus, kRun, kIdentify, kStop, kSetpoint, kSubscribe };
   Kind kind = Kind::kStatus;
   mpc::SchemeKind scheme = mpc::SchemeKind::kMP;  ///< kRun
   /// kRun: joint-angle setpoint [deg] (empty: motion.setpoint_deg); kSetpoint: the new one.

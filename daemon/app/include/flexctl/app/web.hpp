@@ -23,16 +23,19 @@ inline constexpr const char* kDefaultChartJsDir = "/usr/share/javascript/chart.j
 
 /// How `flexctl web` runs.
 struct WebOptions {
-  std::string host = "127.0.0.1";  ///< listen address (loopback: use an SSH tunnel from afar)
-  int port = 8080;                 ///< listen port
+  std::string host = "127.0.0.1";     ///< listen address (loopback: use an SSH tunnel from afar)
+  int port = 8080;                    ///< listen port
   std::filesystem::path socket_path;  ///< the service's control socket
   std::filesystem::path assets_dir;   ///< index.html, app.js, style.css
   std::filesystem::path chartjs_dir = kDefaultChartJsDir;  ///< holds chart.min.js
   /// The control token's file (mode 0640, the group of its directory); empty = `web.token`
   /// in the runtime directory. Written anew at every start.
   std::filesystem::path token_file;
-  double stream_rate_hz = 50.0;  ///< the subscription's rate, and so the page's [Hz]
-  std::size_t max_streams = 4;   ///< event streams at once; past it 503
+  /// The service's runs/ (its state directory's), read-only: the page lists the past runs and
+  /// serves their files. Empty or absent: no list.
+  std::filesystem::path runs_dir;
+  double stream_rate_hz = 50.0;       ///< the subscription's rate, and so the page's [Hz]
+  std::size_t max_streams = 4;        ///< event streams at once; past it 503
   std::size_t max_body_bytes = 1024;  ///< request body [bytes]; past it 413
   /// Requests a second the bridge takes, after a burst of as many; past it 429. A stop is
   /// never refused for rate.
