@@ -58,9 +58,9 @@ endif()
 # flexctl web: Debian's cpp-httplib (a shared library; its CPPHTTPLIB_* options come with it).
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 target_link_libraries(flexctl_app PRIVATE PkgConfig::HTTPLIB)
-install(DIRECTORY ${PROJECT_SOURCE_DIR}/web/ DESTINATION ${CMAKE_INSTALL_DATADIR}/flexctl/web)
+install(DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/web/ DESTINATION ${CMAKE_INSTALL_DATADIR}/flexctl/web)
 target_compile_definitions(flexctl_app PRIVATE
-  FLEXCTL_SOURCE_WEB_DIR="${PROJECT_SOURCE_DIR}/web"
+  FLEXCTL_SOURCE_WEB_DIR="${CMAKE_CURRENT_SOURCE_DIR}/web"
   FLEXCTL_INSTALLED_WEB_DIR="${CMAKE_INSTALL_FULL_DATADIR}/flexctl/web"
   FLEXCTL_SOURCE_TOOLS_DIR="${PROJECT_SOURCE_DIR}/tools"
   FLEXCTL_INSTALLED_TOOLS_DIR="${CMAKE_INSTALL_FULL_DATADIR}/flexctl/tools")
