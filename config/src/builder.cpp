@@ -73,6 +73,25 @@ void Builder::claim(const std::string& path, int line, Context& ctx) {
   if (ctx.source.has_lines) ctx.seen.emplace_back(path, line);
 }
 
+void Builder::claim_one_of(const SecondsAlternative& alt, const std::string& path, int line,
+                           Context& ctx) {
+  const std::string_view other = alt.samples == path ? alt.seconds : alt.samples;
+  for (const auto& [seen, seen_line] : ctx.seen) {
+    if (seen == other) {
+      fail_at(ctx.source, line,
+              "set one of " + std::string(alt.samples) + " [samples] and " +
+                  std::string(alt.seconds) + " [s], not both (" + std::string(other) +
+                  " is set at line " + std::to_string(seen_line) + ")");
+    }
+  }
+  // The samples key of a later layer replaces a seconds value of an earlier one; a seconds
+  // value replaces the samples once every layer is applied (resolve_seconds).
+  if (alt.samples == path) {
+    const auto& seconds = std::get<RealRef<Config>>(find_field(alt.seconds)->ref);
+    seconds.ref(config) = 0.0;
+  }
+}
+
 void Builder::record(const std::string& path, int line, const Context& ctx) {
   origins_.record(path, Origin{ctx.layer, ctx.source.at(line)});
 }
@@ -80,6 +99,9 @@ void Builder::record(const std::string& path, int line, const Context& ctx) {
 void Builder::apply(const std::string& path, int key_line, const YamlNode& node, Context& ctx) {
   if (const ConfigField* field = find_field(path)) {
     claim(path, key_line, ctx);
+    if (const SecondsAlternative* alt = seconds_alternative_of(path)) {
+      claim_one_of(*alt, path, key_line, ctx);
+    }
     if (const auto* list = std::get_if<SiteListRef<Config>>(&field->ref)) {
       replace_sites(*field, *list, path, node, ctx);
     } else {

@@ -59,6 +59,14 @@ static_assert(std::size(kFaultKindNames) ==
 static_assert(std::size(kFaultChannelNames) ==
               static_cast<std::size_t>(hal::SimFaultChannel::kStrain) + 1);
 
+/// Pairs of keys for one setting, samples or seconds (fields.hpp).
+constexpr SecondsAlternative kSecondsAlternatives[] = {
+    {"controller.prediction_horizon.theta", "controller.prediction_horizon.theta_s"},
+    {"controller.prediction_horizon.vibration", "controller.prediction_horizon.vibration_s"},
+    {"controller.move_horizon.motor", "controller.move_horizon.motor_s"},
+    {"controller.move_horizon.pzt", "controller.move_horizon.pzt_s"},
+};
+
 Choices backend_choices() { return kBackendNames; }
 Choices preset_choices() { return builtin_preset_names(); }
 
@@ -202,11 +210,17 @@ const ConfigField kConfigFields[] = {
     ENUM(controller.scheme, "control scheme (paper section 4, plus the centralised 2x2)",
          kSchemeNames),
     REAL(controller.model_length_s, "s", "Nm * Ts, step-response length kept", above(0.0, 600.0)),
-    INT(controller.prediction_horizon.theta, "samples", "P for V_theta", ints(1, 1000)),
+    INT(controller.prediction_horizon.theta, "samples", "P for V_theta", ints(1, kMaxHorizon)),
+    REAL(controller.prediction_horizon.theta_s, "s", "P for V_theta, instead of theta",
+         above(0.0, 600.0)),
     INT(controller.prediction_horizon.vibration, "samples", "P for the vibration CV",
-        ints(1, 1000)),
-    INT(controller.move_horizon.motor, "samples", "nu for v_m", ints(1, 1000)),
-    INT(controller.move_horizon.pzt, "samples", "nu for v_p", ints(1, 1000)),
+        ints(1, kMaxHorizon)),
+    REAL(controller.prediction_horizon.vibration_s, "s", "P for the vibration CV, instead of vibration",
+         above(0.0, 600.0)),
+    INT(controller.move_horizon.motor, "samples", "nu for v_m", ints(1, kMaxHorizon)),
+    REAL(controller.move_horizon.motor_s, "s", "nu for v_m, instead of motor", above(0.0, 600.0)),
+    INT(controller.move_horizon.pzt, "samples", "nu for v_p", ints(1, kMaxHorizon)),
+    REAL(controller.move_horizon.pzt_s, "s", "nu for v_p, instead of pzt", above(0.0, 600.0)),
     ENUM(controller.pdt.shape, "projected desired trajectory", kPdtShapeNames),
     REAL(controller.pdt.theta_tau_s, "s", "PDT time constant on V_theta (0 = setpoint step)",
          kNonNegative),
@@ -298,6 +312,14 @@ std::string lower(std::string_view s) {
 }  // namespace
 
 std::span<const ConfigField> config_fields() { return kConfigFields; }
+std::span<const SecondsAlternative> seconds_alternatives() { return kSecondsAlternatives; }
+
+const SecondsAlternative* seconds_alternative_of(std::string_view path) {
+  for (const SecondsAlternative& a : kSecondsAlternatives) {
+    if (a.samples == path || a.seconds == path) return &a;
+  }
+  return nullptr;
+}
 std::span<const SiteField> site_fields() { return kSiteFields; }
 
 const ConfigField* find_field(std::string_view path) {

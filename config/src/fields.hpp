@@ -100,6 +100,23 @@ using SiteField = Field<hal::PztSite>;
 
 /// All keys of Config, in struct order (so each section's keys are contiguous).
 [[nodiscard]] std::span<const ConfigField> config_fields();
+
+/// Largest prediction or move horizon [samples].
+inline constexpr int kMaxHorizon = 1000;
+
+/// One setting that is a count of samples and may be given in seconds instead: two keys, of
+/// which one source sets at most one; a later layer's key replaces the earlier layer's (the
+/// seconds key is 0 while the samples key rules), and a seconds value is turned into samples
+/// at the loop period once every layer is applied (validate.hpp), so that a rig file means the
+/// same time at every period.
+struct SecondsAlternative {
+  std::string_view samples;  ///< the int key [samples]
+  std::string_view seconds;  ///< the real key [s]; 0 = not in use
+};
+/// Every such pair.
+[[nodiscard]] std::span<const SecondsAlternative> seconds_alternatives();
+/// The pair `path` is one key of, or nullptr.
+[[nodiscard]] const SecondsAlternative* seconds_alternative_of(std::string_view path);
 /// Keys of one element of `plant.pzt.sites`.
 [[nodiscard]] std::span<const SiteField> site_fields();
 

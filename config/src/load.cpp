@@ -101,6 +101,7 @@ Config load(const LoadRequest& request) {
   for (const std::string& assignment : request.overrides) builder.apply_override(assignment);
   builder.config.preset = preset_name;
 
+  detail::resolve_seconds(builder.config, builder.origins());
   detail::validate(builder.config, builder.origins());
   return builder.config;
 }

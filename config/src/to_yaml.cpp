@@ -23,6 +23,11 @@ std::string to_yaml(const Config& config) {
   };
   std::vector<std::string_view> open;  // sections currently open, outermost first
   for (const detail::ConfigField& field : detail::config_fields()) {
+    // One key of a samples / seconds pair: the one in use, so the output loads back.
+    if (const detail::SecondsAlternative* alt = detail::seconds_alternative_of(field.path)) {
+      const auto& seconds = std::get<detail::RealRef<Config>>(detail::find_field(alt->seconds)->ref);
+      if ((seconds.ref(c) > 0.0) != (field.path == alt->seconds)) continue;
+    }
     std::vector<std::string_view> parts;
     std::string_view p = field.path;
     for (std::size_t dot = p.find('.'); dot != std::string_view::npos; dot = p.find('.')) {

@@ -9,6 +9,7 @@
 #include <string>
 #include <string_view>
 #include <utility>
+#include <variant>
 #include <vector>
 
 #include "fields.hpp"
@@ -201,6 +202,27 @@ class Validator {
 };
 
 }  // namespace
+
+void resolve_seconds(Config& config, const Origins& origins) {
+  const double period_ms = config.loop.period_ms;
+  for (const SecondsAlternative& alt : seconds_alternatives()) {
+    const auto& seconds = std::get<RealRef<Config>>(find_field(alt.seconds)->ref);
+    const auto& samples = std::get<IntRef<Config>>(find_field(alt.samples)->ref);
+    const double s = seconds.ref(config);
+    if (s <= 0.0) continue;
+    const double n = std::round(s * 1000.0 / period_ms);
+    if (n < samples.range.min || n > samples.range.max) {
+      const Origin o = origins.of(alt.seconds);
+      throw ConfigError(std::string(alt.seconds) + " (" + format_real(s) + " s) is " +
+                        format_real(n) + " samples of loop.period_ms (" + format_real(period_ms) +
+                        "); " + std::string(alt.samples) + " must be in " +
+                        std::to_string(samples.range.min) + ".." +
+                        std::to_string(samples.range.max) + " (" +
+                        (o.where.empty() ? "built-in default" : o.where) + ")");
+    }
+    samples.ref(config) = static_cast<int>(n);
+  }
+}
 
 void validate(const Config& config, const Origins& origins) { Validator(config, origins).run(); }
 

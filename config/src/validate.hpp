@@ -9,6 +9,11 @@
 
 namespace flexctl::config::detail {
 
+/// Turns every seconds key in use (fields.hpp, SecondsAlternative) into its samples key at
+/// loop.period_ms, rounded to the nearest sample.
+/// @throws ConfigError naming both keys and the period when the count is out of its range.
+void resolve_seconds(Config& config, const Origins& origins);
+
 /// Checks every cross-key rule of `config`.
 /// @throws ConfigError naming the keys and their values, located where the most recently layered
 /// key involved was set (the likely cause), or "built-in default".

@@ -9,6 +9,7 @@
 #include <cstdint>
 #include <limits>
 #include <string>
+#include <tuple>
 #include <variant>
 #include <vector>
 
@@ -22,9 +23,11 @@ namespace {
 using test::file_request;
 using test::ScratchDir;
 using test::set_request;
+using ::testing::AllOf;
 using ::testing::ElementsAre;
 using ::testing::HasSubstr;
 using ::testing::IsEmpty;
+using ::testing::Not;
 
 Config load_preset(const std::string& name) {
   LoadRequest r;
@@ -327,6 +330,61 @@ TEST(ConfigLayering, SetMayFixWhatTheFileLeftInconsistent) {
 
 // ---- --set -------------------------------------------------------------------------------
 
+// ---- sample counts given in seconds --------------------------------------------------------
+
+TEST(ConfigSeconds, HorizonsInSecondsMeanTheSameTimeAtEveryPeriod) {
+  const ScratchDir dir;
+  const std::string rig = dir.write(
+      "rig.yaml",
+      "controller:\n  prediction_horizon: {theta_s: 0.3, vibration_s: 0.15}\n"
+      "  move_horizon: {motor_s: 0.03, pzt_s: 0.02}\n");
+  for (const auto& [period, p_theta, p_vib, nu_m, nu_p] :
+       {std::tuple{10.0, 30, 15, 3, 2}, std::tuple{1.0, 300, 150, 30, 20},
+        std::tuple{5.0, 60, 30, 6, 4}}) {
+    LoadRequest r = file_request(rig);
+    r.overrides = {"loop.period_ms=" + detail::format_real(period)};
+    const Config c = load(r);
+    EXPECT_EQ(c.controller.prediction_horizon.theta, p_theta) << period;
+    EXPECT_EQ(c.controller.prediction_horizon.vibration, p_vib) << period;
+    EXPECT_EQ(c.controller.move_horizon.motor, nu_m) << period;
+    EXPECT_EQ(c.controller.move_horizon.pzt, nu_p) << period;
+    // config show writes the seconds back, not the samples they gave at this period.
+    const std::string yaml = to_yaml(c);
+    EXPECT_NE(yaml.find("\n  prediction_horizon:\n    theta_s: 0.3  # "), std::string::npos);
+    EXPECT_THAT(detail::differences(c, reload(c, dir)), IsEmpty());
+  }
+}
+
+TEST(ConfigSeconds, OneSourceSetsOneKeyOfAPairAndALaterLayerReplacesIt) {
+  const ScratchDir dir;
+  const std::string both = dir.write(
+      "both.yaml", "controller:\n  prediction_horizon:\n    theta: 30\n    theta_s: 0.3\n");
+  EXPECT_THAT(test::load_error(file_request(both)),
+              AllOf(HasSubstr("set one of controller.prediction_horizon.theta [samples] and "
+                              "controller.prediction_horizon.theta_s [s], not both"),
+                    HasSubstr("both.yaml:4")));
+  // The file's seconds replace lab-rig's samples; a later --set of the samples replaces those.
+  LoadRequest r =
+      file_request(dir.write("s.yaml", "controller:\n  prediction_horizon: {theta_s: 0.5}\n"));
+  EXPECT_EQ(load(r).controller.prediction_horizon.theta, 50);
+  r.overrides = {"controller.prediction_horizon.theta=12"};
+  const Config c = load(r);
+  EXPECT_EQ(c.controller.prediction_horizon.theta, 12);
+  EXPECT_EQ(c.controller.prediction_horizon.theta_s, 0.0);
+}
+
+TEST(ConfigSeconds, ACountOutOfRangeAtThisPeriodNamesBothKeysAndThePeriod) {
+  EXPECT_THAT(test::load_error(set_request({"controller.move_horizon.motor_s=0.004"})),
+              AllOf(HasSubstr("controller.move_horizon.motor_s (0.004 s) is 0 samples of "
+                              "loop.period_ms (10)"),
+                    HasSubstr("controller.move_horizon.motor must be in 1..1000"),
+                    HasSubstr("--set controller.move_horizon.motor_s=0.004")));
+  // The resolved counts go through the cross-key rules like any other: nu <= P.
+  EXPECT_THAT(test::load_error(set_request({"controller.move_horizon.motor_s=0.5"})),
+              HasSubstr("controller.move_horizon.motor (50) must be <= "
+                        "controller.prediction_horizon.theta (30)"));
+}
+
 TEST(ConfigSet, NestedScalarsOfEveryType) {
   const Config c =
       load(set_request({"plant.hub.viscous_friction_nm_s_per_rad=1.25", "loop.priority=90",
@@ -512,8 +570,17 @@ TEST(ConfigRoundTrip, EveryKeyAddressesItsOwnMemberAndRoundTripsExactly) {
         ASSERT_EQ(diff.size(), 1u);
         EXPECT_TRUE(diff[0].starts_with(field.path)) << diff[0];
         try {
+          Config expected = changed;
+          // A seconds key comes back with its samples key resolved at the period.
+          if (const detail::SecondsAlternative* alt = detail::seconds_alternative_of(field.path);
+              alt != nullptr && alt->seconds == field.path) {
+            const auto& samples = std::get<detail::IntRef<Config>>(detail::find_field(alt->samples)->ref);
+            const auto& seconds = std::get<detail::RealRef<Config>>(field.ref);
+            samples.ref(expected) = static_cast<int>(
+                std::lround(seconds.ref(expected) * 1000.0 / expected.loop.period_ms));
+          }
           const Config back = reload(changed, dir);
-          EXPECT_THAT(detail::differences(changed, back), IsEmpty());
+          EXPECT_THAT(detail::differences(expected, back), IsEmpty());
           ++loaded;
         } catch (const ConfigError& e) {
           last_error = e.what();  // a cross-field check refused this candidate; try the next
@@ -532,6 +599,13 @@ TEST(ConfigToYaml, EveryKeyIsWrittenOnceWithAComment) {
   const std::string yaml = to_yaml(c);
   for (const detail::ConfigField& field : detail::config_fields()) {
     SCOPED_TRACE(std::string(field.path));
+    // Of a samples / seconds pair only the key in use: lab-rig gives its horizons in samples.
+    if (const detail::SecondsAlternative* alt = detail::seconds_alternative_of(field.path);
+        alt != nullptr && alt->seconds == field.path) {
+      EXPECT_THAT(yaml, Not(HasSubstr(" " + std::string(field.path.substr(field.path.rfind('.') + 1)) +
+                                      ":")));
+      continue;
+    }
     // Walk down the section headers to the key's own line.
     std::string_view rest = field.path;
     std::size_t at = 0;
@@ -655,9 +729,13 @@ TEST(ConfigKeys, TheKeyListIsTheDocumentedOne) {
       "controller.scheme",
       "controller.model_length_s",
       "controller.prediction_horizon.theta",
+      "controller.prediction_horizon.theta_s",
       "controller.prediction_horizon.vibration",
+      "controller.prediction_horizon.vibration_s",
       "controller.move_horizon.motor",
+      "controller.move_horizon.motor_s",
       "controller.move_horizon.pzt",
+      "controller.move_horizon.pzt_s",
       "controller.pdt.shape",
       "controller.pdt.theta_tau_s",
       "controller.pdt.vibration_tau_s",

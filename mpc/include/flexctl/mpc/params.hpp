@@ -26,16 +26,22 @@ inline constexpr std::array<SchemeKind, 5> kAllSchemes = {
 /// indexed like kAllSchemes.
 inline constexpr std::array<std::string_view, 5> kSchemeNames = {"NC", "MC", "PC", "MP", "MIMO"};
 
-/// Prediction horizon P per CV [samples].
+/// Prediction horizon P per CV [samples]. The configuration may give each in seconds instead
+/// (`theta_s`, ...); it then resolves the sample count from the loop period, and the controllers
+/// only ever read the samples.
 struct PredictionHorizons {
-  int theta = 10;      ///< P for V_theta
-  int vibration = 16;  ///< P for the vibration CV
+  int theta = 10;            ///< P for V_theta [samples]
+  int vibration = 16;        ///< P for the vibration CV [samples]
+  double theta_s = 0.0;      ///< P for V_theta [s]; 0 = given in samples
+  double vibration_s = 0.0;  ///< P for the vibration CV [s]; 0 = given in samples
 };
 
-/// Move (control) horizon nu per MV [samples].
+/// Move (control) horizon nu per MV [samples], or in seconds as PredictionHorizons.
 struct MoveHorizons {
-  int motor = 2;  ///< nu for v_m
-  int pzt = 3;    ///< nu for v_p
+  int motor = 2;         ///< nu for v_m [samples]
+  int pzt = 3;           ///< nu for v_p [samples]
+  double motor_s = 0.0;  ///< nu for v_m [s]; 0 = given in samples
+  double pzt_s = 0.0;    ///< nu for v_p [s]; 0 = given in samples
 };
 
 /// Shape of the projected desired trajectory (Eq. 32).
