@@ -15,6 +15,7 @@ namespace flexctl::config::detail {
 [[noreturn]] void fail_at(const Source& source, int line, const std::string& message);
 
 /// parse_yaml, for the config layer. @throws ConfigError with the text of the YamlError.
-[[nodiscard]] YamlNode parse_document(std::string_view text, const Source& source);
+[[nodiscard]] YamlNode parse_document(std::string_view text, const Source& source,
+                                      std::size_t max_bytes = kMaxTextBytes);
 
 }  // namespace flexctl::config::detail

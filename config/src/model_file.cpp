@@ -13,11 +13,14 @@
 #include <filesystem>
 #include <fstream>
 #include <initializer_list>
+#include <span>
 #include <limits>
 #include <string_view>
 #include <utility>
 
+#include "assign.hpp"
 #include "errors.hpp"
+#include "fields.hpp"
 #include "yaml_tree.hpp"
 
 namespace flexctl::config {
@@ -35,6 +38,84 @@ constexpr int kNumbersPerLine = 6;
 /// scale: the writer stores both exactly, so only an edit (caught by the checksum as well) or a
 /// foreign writer can break it.
 constexpr double kSlopeTolerance = 1e-12;
+/// Significant digits of a written sigma: it is an estimate from a few dozen noise draws, so
+/// more digits would only make the file longer.
+constexpr int kSigmaDigits = 3;
+/// Room for everything but the numbers (comments, keys, provenance, metadata) [bytes].
+constexpr std::size_t kFixedPartBytes = 64 * 1024;
+/// Longest number the writer emits, with its separator: "-1.2345678901234567e-300, " [bytes].
+constexpr std::size_t kNumberBytes = 26;
+/// Numbers the file holds per coefficient of one pair: four pairs, coefficient and sigma, plus
+/// the line breaks every kNumbersPerLine numbers.
+constexpr std::size_t kNumbersPerCoefficient = 8;
+
+/// Keys whose difference changes what the models mean, for any vibration sensor.
+constexpr std::string_view kMeaningKeys[] = {
+    "plant.vibration_sensor",        "plant.potentiometer.gain_v_per_rad",
+    "amplifiers.motor.gain_v_per_v", "amplifiers.pzt.gain_v_per_v",
+    "daq.theta_in.min_v",            "daq.theta_in.max_v",
+    "daq.strain_in.min_v",           "daq.strain_in.max_v",
+    "daq.motor_out.min_v",           "daq.motor_out.max_v",
+    "daq.pzt_out.min_v",             "daq.pzt_out.max_v",
+};
+/// The gain chain of each vibration sensor (hal::VibrationSensor order): what turns the beam's
+/// strain into the vibration CV's volts.
+constexpr std::string_view kPvdfChain[] = {
+    "plant.pvdf.d31_m_per_v", "plant.pvdf.youngs_modulus_pa", "plant.pvdf.width_m",
+    "plant.pvdf.thickness_m", "plant.pvdf.capacitance_f",     "plant.pvdf.start_m",
+    "plant.pvdf.end_m",       "plant.pvdf.polarity",
+};
+constexpr std::string_view kStrainGaugeChain[] = {
+    "plant.strain_gauge.station_m",           "plant.strain_gauge.gauge_factor",
+    "plant.strain_gauge.bridge_excitation_v", "plant.strain_gauge.bridge_factor",
+    "plant.strain_gauge.amplifier_gain",
+};
+/// Recorded, compared, and only warned about.
+constexpr std::string_view kInformationalKeys[] = {
+    "rig_name",
+    "daq.backend",
+    "daq.resolution_bits",
+    "daq.ideal",
+    "daq.theta_in.channel",
+    "daq.strain_in.channel",
+    "daq.motor_out.channel",
+    "daq.pzt_out.channel",
+    "amplifiers.motor.limit_v",
+    "amplifiers.pzt.limit_v",
+    "identification.motor_amplitude_v",
+    "identification.pzt_amplitude_v",
+    "identification.motor_pulse_s",
+    "identification.hold_s",
+    "identification.rest_s",
+    "identification.repeats",
+    "identification.travel_limit_deg",
+    "identification.prbs",
+};
+
+template <std::size_t N>
+bool among(std::string_view key, const std::string_view (&keys)[N]) {
+  for (const std::string_view k : keys) {
+    if (k == key) return true;
+  }
+  return false;
+}
+
+/// True for a key provenance_of can record (of either sensor).
+bool is_provenance_key(std::string_view key) {
+  return among(key, kMeaningKeys) || among(key, kPvdfChain) || among(key, kStrainGaugeChain) ||
+         among(key, kInformationalKeys);
+}
+
+ProvenanceEffect effect_of(std::string_view key) {
+  return among(key, kInformationalKeys) ? ProvenanceEffect::kInformational
+                                        : ProvenanceEffect::kMeaning;
+}
+
+/// Largest file a model of `length` coefficients per pair can take [bytes].
+std::size_t max_file_bytes(std::int64_t length) {
+  return kFixedPartBytes +
+         static_cast<std::size_t>(length) * kNumbersPerCoefficient * (kNumberBytes + 1);
+}
 
 // ---- number text ------------------------------------------------------------------------------
 
@@ -43,6 +124,13 @@ std::string format_real(double v) {
   char buf[32];
   const auto r = std::to_chars(buf, buf + sizeof buf, v);
   return std::string(buf, r.ptr);
+}
+
+/// `v` rounded to kSigmaDigits significant digits, in shortest form.
+std::string format_sigma(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.*e", kSigmaDigits - 1, v);
+  return format_real(std::strtod(buf, nullptr));
 }
 
 // ---- checksum -----------------------------------------------------------------------------------
@@ -77,23 +165,33 @@ struct PairValues {
   bool integrating = false;
   double slope = 0.0;
   const Eigen::VectorXd* coefficients = nullptr;
+  const Eigen::VectorXd* sigma = nullptr;  ///< empty: unknown
 };
 
 std::string checksum_text(std::int64_t schema, double ts_s, std::int64_t length,
+                          const std::vector<ProvenanceEntry>& provenance,
                           const std::array<std::array<PairValues, 2>, 2>& pairs) {
   Fnv1a64 h;
   h.bytes("flexctl-model", 13);
   h.u64(static_cast<std::uint64_t>(schema));
   h.real(ts_s);
   h.u64(static_cast<std::uint64_t>(length));
+  h.u64(provenance.size());
+  for (const ProvenanceEntry& e : provenance) {
+    h.u64(e.key.size());
+    h.bytes(e.key.data(), e.key.size());
+    h.u64(e.value.size());
+    h.bytes(e.value.data(), e.value.size());
+  }
   for (int cv = 0; cv < 2; ++cv) {
     for (int mv = 0; mv < 2; ++mv) {
       const PairValues& p = pairs[static_cast<std::size_t>(cv)][static_cast<std::size_t>(mv)];
       h.u64(p.integrating ? 1u : 0u);
       h.real(p.slope);
-      const Eigen::VectorXd& a = *p.coefficients;
-      h.u64(static_cast<std::uint64_t>(a.size()));
-      for (Eigen::Index k = 0; k < a.size(); ++k) h.real(a(k));
+      for (const Eigen::VectorXd* v : {p.coefficients, p.sigma}) {
+        h.u64(static_cast<std::uint64_t>(v->size()));
+        for (Eigen::Index k = 0; k < v->size(); ++k) h.real((*v)(k));
+      }
     }
   }
   char hex[17];
@@ -162,6 +260,22 @@ void write_atomically(const std::string& path, const std::string& text) {
 
 // ---- reading ------------------------------------------------------------------------------------
 
+/// The model_length a model file declares near its top, or 0 if it is not found there: how
+/// large the file may be is known before it is parsed.
+std::int64_t declared_length(std::string_view text) {
+  // The writer puts it on the 8th line; a hand-edited header may be a little longer.
+  constexpr std::size_t kHeaderBytes = 4096;
+  const std::string_view head = text.substr(0, kHeaderBytes);
+  constexpr std::string_view kKey = "\nmodel_length:";
+  const std::size_t at = head.find(kKey);
+  if (at == std::string_view::npos) return 0;
+  std::size_t p = at + kKey.size();
+  while (p < head.size() && head[p] == ' ') ++p;
+  std::int64_t n = 0;
+  const auto r = std::from_chars(head.data() + p, head.data() + head.size(), n);
+  return r.ec == std::errc() && n > 0 ? std::min(n, kMaxModelLength) : 0;
+}
+
 std::string read_text(const std::string& path) {
   if (path.empty()) throw ConfigError("model file name is empty");
   std::error_code ec;
@@ -175,15 +289,23 @@ std::string read_text(const std::string& path) {
   }
   std::ifstream in(path, std::ios::binary);
   if (!in) throw ConfigError("cannot open model file " + path + ": " + std::strerror(errno));
-  // One byte past the limit, so a file that is too large is refused without reading it all.
-  std::string text(detail::kMaxTextBytes + 1, '\0');
+  // At most one byte past the largest file of the longest model, so a file that is too large
+  // (or grows while it is read) is refused without reading it all.
+  const std::size_t cap = max_file_bytes(kMaxModelLength);
+  const std::uintmax_t size = std::filesystem::file_size(path, ec);
+  std::string text(ec ? cap + 1 : static_cast<std::size_t>(std::min<std::uintmax_t>(size, cap)) + 1,
+                   '\0');
   in.read(text.data(), static_cast<std::streamsize>(text.size()));
   if (in.bad()) throw ConfigError("cannot read model file " + path + ": " + std::strerror(errno));
   text.resize(static_cast<std::size_t>(in.gcount()));
-  if (text.size() > detail::kMaxTextBytes) {
-    throw ConfigError("model file " + path + " is larger than " +
-                      std::to_string(detail::kMaxTextBytes) +
-                      " bytes; a flexctl model file is at most that long");
+  const std::int64_t length = declared_length(text);
+  const std::size_t limit = std::max(detail::kMaxTextBytes, max_file_bytes(length));
+  if (text.size() > limit) {
+    throw ConfigError("model file " + path + " is " +
+                      (text.size() > cap ? "more than " + std::to_string(cap)
+                                         : std::to_string(text.size())) +
+                      " bytes; a flexctl model file of model_length " + std::to_string(length) +
+                      " is at most " + std::to_string(limit) + " bytes");
   }
   return text;
 }
@@ -297,38 +419,11 @@ class Reader {
 
 void read_metadata(const Reader& rd, const YamlNode& m, ModelMetadata& md) {
   rd.expect_map(m, "metadata");
-  rd.only(m,
-          {"rig_name", "date", "git_revision", "backend", "samples", "plan", "noise_v",
-           "fit_quality", "suggested_horizon"},
+  rd.only(m, {"date", "git_revision", "samples", "noise_v", "fit_quality", "suggested_horizon"},
           "metadata");
-  md.rig_name = rd.text(rd.require(m, "rig_name", "metadata"), "metadata.rig_name");
   md.date = rd.text(rd.require(m, "date", "metadata"), "metadata.date");
   md.git_revision = rd.text(rd.require(m, "git_revision", "metadata"), "metadata.git_revision");
-  md.backend = rd.text(rd.require(m, "backend", "metadata"), "metadata.backend");
   md.samples = rd.integer(rd.require(m, "samples", "metadata"), "metadata.samples");
-
-  const YamlNode& plan = rd.require(m, "plan", "metadata");
-  rd.expect_map(plan, "metadata.plan");
-  rd.only(plan,
-          {"motor_amplitude_v", "pzt_amplitude_v", "motor_pulse_s", "hold_s", "rest_s", "repeats",
-           "travel_limit_deg", "prbs"},
-          "metadata.plan");
-  const auto preal = [&](const char* key) {
-    return rd.real(rd.require(plan, key, "metadata.plan"), std::string("metadata.plan.") + key);
-  };
-  md.plan.motor_amplitude_v = preal("motor_amplitude_v");
-  md.plan.pzt_amplitude_v = preal("pzt_amplitude_v");
-  md.plan.motor_pulse_s = preal("motor_pulse_s");
-  md.plan.hold_s = preal("hold_s");
-  md.plan.rest_s = preal("rest_s");
-  md.plan.travel_limit_deg = preal("travel_limit_deg");
-  const std::int64_t repeats =
-      rd.integer(rd.require(plan, "repeats", "metadata.plan"), "metadata.plan.repeats");
-  if (repeats < 0 || repeats > std::numeric_limits<int>::max()) {
-    rd.fail(plan.line, "metadata.plan.repeats (" + std::to_string(repeats) + ") is out of range");
-  }
-  md.plan.repeats = static_cast<int>(repeats);
-  md.plan.prbs = rd.boolean(rd.require(plan, "prbs", "metadata.plan"), "metadata.plan.prbs");
 
   const YamlNode& noise = rd.require(m, "noise_v", "metadata");
   rd.expect_map(noise, "metadata.noise_v");
@@ -363,11 +458,108 @@ void read_metadata(const Reader& rd, const YamlNode& m, ModelMetadata& md) {
   }
 }
 
+/// The first key a provenance that says what the models mean must have but `p` lacks: every
+/// kMeaningKeys and the gain chain of the sensor it names; empty if none is missing.
+std::string missing_meaning_key(const std::vector<ProvenanceEntry>& p) {
+  const auto has = [&](std::string_view key) -> const ProvenanceEntry* {
+    for (const ProvenanceEntry& e : p) {
+      if (e.key == key) return &e;
+    }
+    return nullptr;
+  };
+  for (const std::string_view k : kMeaningKeys) {
+    if (has(k) == nullptr) return std::string(k);
+  }
+  const bool pvdf = has("plant.vibration_sensor")->value == "pvdf";
+  for (const std::string_view k :
+       pvdf ? std::span<const std::string_view>(kPvdfChain) : kStrainGaugeChain) {
+    if (has(k) == nullptr) return std::string(k);
+  }
+  return {};
+}
+
+/// `provenance`: each value read as the configuration reads that key (type, range, choices) and
+/// kept in the configuration's text form, so that compare_provenance compares like with like.
+void read_provenance(const Reader& rd, const Source& source, const YamlNode& p,
+                     std::vector<ProvenanceEntry>& out) {
+  rd.expect_map(p, "provenance");
+  Config scratch;
+  for (std::size_t i = 0; i < p.map_size(); ++i) {
+    const std::string& key = p.key(i).text;
+    const detail::ConfigField* field = detail::find_field(key);
+    if (field == nullptr || !is_provenance_key(key)) {
+      rd.fail(p.key(i).line, "unknown key provenance." + key);
+    }
+    for (const ProvenanceEntry& e : out) {
+      if (e.key == key) rd.fail(p.key(i).line, "provenance." + key + " is given twice");
+    }
+    detail::assign(scratch, *field, "provenance." + key, p.value(i), source);
+    out.push_back({key, detail::format_value(scratch, *field)});
+  }
+  if (const std::string missing = missing_meaning_key(out); !missing.empty()) {
+    rd.fail(p.line, "missing key provenance." + missing +
+                        " (what the models mean depends on it; every model file written by "
+                        "flexctl has it)");
+  }
+}
+
 }  // namespace
 
 const char* model_pair_key(int cv, int mv) noexcept {
   if (cv < 0 || cv > 1 || mv < 0 || mv > 1) return "";
   return kPairKeys[cv][mv];
+}
+
+std::vector<ProvenanceEntry> provenance_of(const Config& cfg) {
+  Config c = cfg;
+  std::vector<ProvenanceEntry> out;
+  const auto add = [&](std::string_view key) {
+    const detail::ConfigField* f = detail::find_field(key);
+    out.push_back({std::string(key), detail::format_value(c, *f)});
+  };
+  add("rig_name");
+  for (const std::string_view k : kMeaningKeys) add(k);
+  if (cfg.plant.vibration_sensor == hal::VibrationSensor::kPvdf) {
+    for (const std::string_view k : kPvdfChain) add(k);
+  } else {
+    for (const std::string_view k : kStrainGaugeChain) add(k);
+  }
+  for (const std::string_view k : kInformationalKeys) {
+    if (k != "rig_name") add(k);
+  }
+  return out;
+}
+
+std::vector<ProvenanceMismatch> compare_provenance(const std::vector<ProvenanceEntry>& recorded,
+                                                   const Config& cfg) {
+  const std::vector<ProvenanceEntry> now = provenance_of(cfg);
+  const auto value_in = [](const std::vector<ProvenanceEntry>& v,
+                           std::string_view key) -> const std::string* {
+    for (const ProvenanceEntry& e : v) {
+      if (e.key == key) return &e.value;
+    }
+    return nullptr;
+  };
+  const std::string* sensor_then = value_in(recorded, "plant.vibration_sensor");
+  const std::string* sensor_now = value_in(now, "plant.vibration_sensor");
+  const bool other_sensor = sensor_then != nullptr && *sensor_then != *sensor_now;
+  std::vector<ProvenanceMismatch> out;
+  for (const ProvenanceEntry& e : recorded) {
+    if (other_sensor && (among(e.key, kPvdfChain) || among(e.key, kStrainGaugeChain))) continue;
+    const std::string* v = value_in(now, e.key);
+    // A chain key of the sensor not configured: only listed when the sensor itself is the same.
+    if (v == nullptr || *v == e.value) continue;
+    out.push_back({e.key, e.value, *v, effect_of(e.key)});
+  }
+  return out;
+}
+
+void check_model_length(std::int64_t length, const std::string& what) {
+  if (length > kMaxModelLength) {
+    throw ConfigError(what + " gives " + std::to_string(length) +
+                      " coefficients per pair; a model file holds at most " +
+                      std::to_string(kMaxModelLength) + ": shorten it");
+  }
 }
 
 void write_model_file(const std::string& path, const mpc::PlantStepModels& models,
@@ -377,11 +569,36 @@ void write_model_file(const std::string& path, const mpc::PlantStepModels& model
     write_error(path, "ts_s (" + format_real(models.ts_s) + " s) must be a finite number > 0");
   }
   const Eigen::Index length = models.pair[0][0].length();
+  if (length > kMaxModelLength) {
+    write_error(path, "the model has " + std::to_string(length) +
+                          " coefficients per pair; a model file holds at most " +
+                          std::to_string(kMaxModelLength));
+  }
+  // Each value as the reader will see it again (the configuration's text form), so that the
+  // checksum covers what a reader computes it over.
+  std::vector<ProvenanceEntry> provenance;
+  {
+    Config scratch;
+    for (const ProvenanceEntry& e : metadata.provenance) {
+      const detail::ConfigField* field = detail::find_field(e.key);
+      if (field == nullptr || !is_provenance_key(e.key)) {
+        write_error(path, "provenance key " + e.key + " is not one");
+      }
+      const detail::Source source{"provenance." + e.key, false};
+      detail::assign(scratch, *field, e.key, detail::parse_document(e.value, source), source);
+      provenance.push_back({e.key, detail::format_value(scratch, *field)});
+    }
+    if (const std::string missing = missing_meaning_key(provenance); !missing.empty()) {
+      write_error(path, "the provenance lacks " + missing + " (see provenance_of)");
+    }
+  }
   std::array<std::array<PairValues, 2>, 2> pairs{};
+  std::array<std::array<Eigen::VectorXd, 2>, 2> sigmas;
   for (int cv = 0; cv < 2; ++cv) {
     for (int mv = 0; mv < 2; ++mv) {
-      const mpc::StepModel& m =
-          models.pair[static_cast<std::size_t>(cv)][static_cast<std::size_t>(mv)];
+      const auto ucv = static_cast<std::size_t>(cv);
+      const auto umv = static_cast<std::size_t>(mv);
+      const mpc::StepModel& m = models.pair[ucv][umv];
       if (m.length() < 2 || m.length() != length) {
         write_error(path, std::string(kPairKeys[cv][mv]) + " has " + std::to_string(m.length()) +
                               " coefficients; every pair needs the same number, at least 2 (" +
@@ -390,8 +607,21 @@ void write_model_file(const std::string& path, const mpc::PlantStepModels& model
       if (!m.coefficients().allFinite()) {
         write_error(path, std::string(kPairKeys[cv][mv]) + " has non-finite coefficients");
       }
-      pairs[static_cast<std::size_t>(cv)][static_cast<std::size_t>(mv)] =
-          PairValues{m.integrating(), m.slope(), &m.coefficients()};
+      const Eigen::VectorXd& sigma = models.coefficient_sigma[ucv][umv];
+      if (sigma.size() != 0 && sigma.size() != length) {
+        write_error(path, std::string(kPairKeys[cv][mv]) + " has " + std::to_string(sigma.size()) +
+                              " sigma values for " + std::to_string(length) + " coefficients");
+      }
+      if (!sigma.allFinite() || (sigma.size() > 0 && sigma.minCoeff() < 0.0)) {
+        write_error(path, std::string(kPairKeys[cv][mv]) + " has a sigma that is not finite and >= 0");
+      }
+      // Stored as written, so that the checksum covers what a reader gets back.
+      Eigen::VectorXd& rounded = sigmas[ucv][umv];
+      rounded.resize(sigma.size());
+      for (Eigen::Index k = 0; k < sigma.size(); ++k) {
+        rounded(k) = std::strtod(format_sigma(sigma(k)).c_str(), nullptr);
+      }
+      pairs[ucv][umv] = PairValues{m.integrating(), m.slope(), &m.coefficients(), &rounded};
     }
   }
   const auto finite_meta = [&](double v, const char* key) {
@@ -400,32 +630,23 @@ void write_model_file(const std::string& path, const mpc::PlantStepModels& model
   };
 
   std::string t;
-  t.reserve(static_cast<std::size_t>(length) * 4 * 26 + 4096);
+  t.reserve(static_cast<std::size_t>(length) * 8 * kNumberBytes + 8192);
   t += "# flexctl step-response model, written by flexctl identify.\n";
   t += "# Pairs are (CV, MV): coefficients a_1..a_Nm of the CV's response to a unit step of the\n";
-  t += "# MV [CV V per MV V at the actuator], slope a_Nm - a_{Nm-1} per sample (integrating).\n";
-  t += "# The checksum covers schema_version, ts_s, model_length and every pair: a file whose\n";
-  t += "# numbers were edited is refused. Metadata is informational.\n";
+  t += "# MV [CV V per MV V at the actuator], slope a_Nm - a_{Nm-1} per sample (integrating),\n";
+  t += "# sigma the standard deviation of each coefficient's estimation error.\n";
+  t += "# provenance: the configuration the models were identified with, which flexctl\n";
+  t += "# compares with the configuration they are used with.\n";
+  t += "# The checksum covers all but the metadata: a file whose numbers were edited is refused.\n";
   t += "schema_version: " + std::to_string(kModelSchemaVersion) + "\n";
   t += "ts_s: " + format_real(models.ts_s) + "\n";
   t += "model_length: " + std::to_string(length) + "\n";
+  t += "provenance:\n";
+  for (const ProvenanceEntry& e : provenance) t += "  " + e.key + ": " + e.value + "\n";
   t += "metadata:\n";
-  t += "  rig_name: " + detail::quote(metadata.rig_name) + "\n";
   t += "  date: " + detail::quote(metadata.date.empty() ? utc_now() : metadata.date) + "\n";
   t += "  git_revision: " + detail::quote(metadata.git_revision) + "\n";
-  t += "  backend: " + detail::quote(metadata.backend) + "\n";
   t += "  samples: " + std::to_string(metadata.samples) + "\n";
-  const IdentificationParams& p = metadata.plan;
-  t += "  plan:\n";
-  t +=
-      "    motor_amplitude_v: " + finite_meta(p.motor_amplitude_v, "plan.motor_amplitude_v") + "\n";
-  t += "    pzt_amplitude_v: " + finite_meta(p.pzt_amplitude_v, "plan.pzt_amplitude_v") + "\n";
-  t += "    motor_pulse_s: " + finite_meta(p.motor_pulse_s, "plan.motor_pulse_s") + "\n";
-  t += "    hold_s: " + finite_meta(p.hold_s, "plan.hold_s") + "\n";
-  t += "    rest_s: " + finite_meta(p.rest_s, "plan.rest_s") + "\n";
-  t += "    repeats: " + std::to_string(p.repeats) + "\n";
-  t += "    travel_limit_deg: " + finite_meta(p.travel_limit_deg, "plan.travel_limit_deg") + "\n";
-  t += std::string("    prbs: ") + (p.prbs ? "true" : "false") + "\n";
   t += "  noise_v: {theta: " + finite_meta(metadata.noise_v[0], "noise_v.theta") +
        ", vibration: " + finite_meta(metadata.noise_v[1], "noise_v.vibration") + "}\n";
   for (const char* section : {"fit_quality", "suggested_horizon"}) {
@@ -444,40 +665,38 @@ void write_model_file(const std::string& path, const mpc::PlantStepModels& model
     }
     t += "}\n";
   }
+  const auto numbers = [&](const char* key, const Eigen::VectorXd& v) {
+    t += std::string("  ") + key + ": [";
+    for (Eigen::Index k = 0; k < v.size(); ++k) {
+      if (k % kNumbersPerLine == 0) t += "\n    ";
+      t += format_real(v(k));
+      if (k + 1 < v.size()) t += ", ";
+    }
+    t += "]\n";
+  };
   for (int cv = 0; cv < 2; ++cv) {
     for (int mv = 0; mv < 2; ++mv) {
       const PairValues& pv = pairs[static_cast<std::size_t>(cv)][static_cast<std::size_t>(mv)];
       t += std::string(kPairKeys[cv][mv]) + ":\n";
       t += std::string("  integrating: ") + (pv.integrating ? "true" : "false") + "\n";
       t += "  slope: " + format_real(pv.slope) + "\n";
-      t += "  coefficients: [";
-      const Eigen::VectorXd& a = *pv.coefficients;
-      for (Eigen::Index k = 0; k < a.size(); ++k) {
-        if (k % kNumbersPerLine == 0) t += "\n    ";
-        t += format_real(a(k));
-        if (k + 1 < a.size()) t += ", ";
-      }
-      t += "]\n";
+      numbers("coefficients", *pv.coefficients);
+      if (pv.sigma->size() > 0) numbers("sigma", *pv.sigma);
     }
   }
   t += "checksum: " +
        detail::quote(checksum_text(kModelSchemaVersion, models.ts_s,
-                                   static_cast<std::int64_t>(length), pairs)) +
+                                   static_cast<std::int64_t>(length), provenance, pairs)) +
        "\n";
   t += "end: true\n";
-  if (t.size() > detail::kMaxTextBytes) {
-    write_error(path, "the model (" + std::to_string(length) + " coefficients per pair) takes " +
-                          std::to_string(t.size()) + " bytes; model files are read up to " +
-                          std::to_string(detail::kMaxTextBytes) +
-                          " bytes: use a shorter controller.model_length_s");
-  }
   write_atomically(path, t);
 }
 
 ModelFile read_model_file(const std::string& path) {
   const std::string text = read_text(path);
   const Source source{path, true};
-  const YamlNode root = detail::parse_document(text, source);
+  // read_text has bounded the size by the declared model length.
+  const YamlNode root = detail::parse_document(text, source, text.size());
   const Reader rd(source);
   if (root.kind == YamlNode::Kind::kNull) {
     rd.fail(root.line, "the file is empty: truncated or not written by flexctl identify");
@@ -500,6 +719,12 @@ ModelFile read_model_file(const std::string& path) {
 
   const YamlNode& schema = rd.require(root, "schema_version", "");
   const std::int64_t version = rd.integer(schema, "schema_version");
+  if (version == 1) {
+    rd.fail(schema.line,
+            "schema_version 1 records neither the configuration the models were identified with "
+            "nor their noise, which this flexctl checks before it uses them: identify the model "
+            "again");
+  }
   if (version != kModelSchemaVersion) {
     rd.fail(schema.line, "schema_version " + std::to_string(version) +
                              " is not supported; this "
@@ -507,8 +732,8 @@ ModelFile read_model_file(const std::string& path) {
                              std::to_string(kModelSchemaVersion));
   }
   rd.only(root,
-          {"schema_version", "ts_s", "model_length", "metadata", kPairKeys[0][0], kPairKeys[0][1],
-           kPairKeys[1][0], kPairKeys[1][1], "checksum", "end"},
+          {"schema_version", "ts_s", "model_length", "provenance", "metadata", kPairKeys[0][0],
+           kPairKeys[0][1], kPairKeys[1][0], kPairKeys[1][1], "checksum", "end"},
           "");
 
   ModelFile out;
@@ -518,40 +743,51 @@ ModelFile read_model_file(const std::string& path) {
   if (!(ts > 0.0)) rd.fail(ts_node.line, "ts_s (" + ts_node.text + ") must be > 0");
   const YamlNode& length_node = rd.require(root, "model_length", "");
   const std::int64_t length = rd.integer(length_node, "model_length");
-  if (length < 2 || length > static_cast<std::int64_t>(detail::kMaxTextBytes)) {
+  if (length < 2 || length > kMaxModelLength) {
     rd.fail(length_node.line, "model_length (" + length_node.text + ") must be in 2.." +
-                                  std::to_string(detail::kMaxTextBytes) + " coefficients");
+                                  std::to_string(kMaxModelLength) + " coefficients");
   }
+  read_provenance(rd, source, rd.require(root, "provenance", ""), out.metadata.provenance);
   read_metadata(rd, rd.require(root, "metadata", ""), out.metadata);
 
   std::array<std::array<Eigen::VectorXd, 2>, 2> coefficients;
+  std::array<std::array<Eigen::VectorXd, 2>, 2> sigmas;
   std::array<std::array<PairValues, 2>, 2> pairs{};
+  const auto numbers = [&](const YamlNode& n, const std::string& what, Eigen::VectorXd& v) {
+    if (n.kind != YamlNode::Kind::kSequence) {
+      rd.fail(n.line, what + " must be a sequence of numbers, not " +
+                          std::string(detail::describe(n.kind)));
+    }
+    if (static_cast<std::int64_t>(n.items.size()) != length) {
+      rd.fail(n.line, what + " has " + std::to_string(n.items.size()) +
+                          " values; model_length is " + std::to_string(length));
+    }
+    v.resize(length);
+    for (Eigen::Index k = 0; k < length; ++k) {
+      v(k) = rd.real(n.items[static_cast<std::size_t>(k)],
+                     what + "[" + std::to_string(k + 1) + "]");
+    }
+  };
   for (int cv = 0; cv < 2; ++cv) {
     for (int mv = 0; mv < 2; ++mv) {
+      const auto ucv = static_cast<std::size_t>(cv);
+      const auto umv = static_cast<std::size_t>(mv);
       const std::string key = kPairKeys[cv][mv];
       const YamlNode& pn = rd.require(root, key, "");
       rd.expect_map(pn, key);
-      rd.only(pn, {"integrating", "slope", "coefficients"}, key);
-      PairValues& pv = pairs[static_cast<std::size_t>(cv)][static_cast<std::size_t>(mv)];
+      rd.only(pn, {"integrating", "slope", "coefficients", "sigma"}, key);
+      PairValues& pv = pairs[ucv][umv];
       pv.integrating = rd.boolean(rd.require(pn, "integrating", key), key + ".integrating");
       const YamlNode& slope_node = rd.require(pn, "slope", key);
       pv.slope = rd.real(slope_node, key + ".slope");
-      const YamlNode& cn = rd.require(pn, "coefficients", key);
-      if (cn.kind != YamlNode::Kind::kSequence) {
-        rd.fail(cn.line, key + ".coefficients must be a sequence of numbers, not " +
-                             std::string(detail::describe(cn.kind)));
-      }
-      if (static_cast<std::int64_t>(cn.items.size()) != length) {
-        rd.fail(cn.line, key + ".coefficients has " + std::to_string(cn.items.size()) +
-                             " values; model_length is " + std::to_string(length));
-      }
-      Eigen::VectorXd& a = coefficients[static_cast<std::size_t>(cv)][static_cast<std::size_t>(mv)];
-      a.resize(length);
-      for (Eigen::Index k = 0; k < length; ++k) {
-        a(k) = rd.real(cn.items[static_cast<std::size_t>(k)],
-                       key + ".coefficients[" + std::to_string(k + 1) + "]");
-      }
+      Eigen::VectorXd& a = coefficients[ucv][umv];
+      numbers(rd.require(pn, "coefficients", key), key + ".coefficients", a);
       pv.coefficients = &a;
+      if (const YamlNode* sn = rd.find(pn, "sigma")) {
+        numbers(*sn, key + ".sigma", sigmas[ucv][umv]);
+        if (sigmas[ucv][umv].minCoeff() < 0.0) rd.fail(sn->line, key + ".sigma must be >= 0");
+      }
+      pv.sigma = &sigmas[ucv][umv];
       const double expected = pv.integrating ? final_slope(a) : 0.0;
       const double scale = a.cwiseAbs().maxCoeff();
       if (std::abs(pv.slope - expected) > kSlopeTolerance * scale) {
@@ -565,7 +801,8 @@ ModelFile read_model_file(const std::string& path) {
 
   const YamlNode& sum_node = rd.require(root, "checksum", "");
   const std::string& stored = rd.scalar(sum_node, "checksum");
-  const std::string computed = checksum_text(version, ts, length, pairs);
+  const std::string computed =
+      checksum_text(version, ts, length, out.metadata.provenance, pairs);
   if (stored.rfind(kChecksumPrefix, 0) != 0) {
     rd.fail(sum_node.line, "checksum (" + stored + ") must start with " + kChecksumPrefix);
   }
@@ -576,12 +813,14 @@ ModelFile read_model_file(const std::string& path) {
   }
 
   out.models.ts_s = ts;
+  out.models.identified = true;
   for (int cv = 0; cv < 2; ++cv) {
     for (int mv = 0; mv < 2; ++mv) {
       const auto ucv = static_cast<std::size_t>(cv);
       const auto umv = static_cast<std::size_t>(mv);
       out.models.pair[ucv][umv] =
           mpc::StepModel(std::move(coefficients[ucv][umv]), pairs[ucv][umv].integrating);
+      out.models.coefficient_sigma[ucv][umv] = std::move(sigmas[ucv][umv]);
     }
   }
   return out;

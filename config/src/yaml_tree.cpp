@@ -423,11 +423,11 @@ std::string shown(const YamlNode& node) {
   return shorten(node.text);
 }
 
-YamlNode parse_yaml(std::string_view text, const Source& source) {
-  if (text.size() > kMaxTextBytes) {
+YamlNode parse_yaml(std::string_view text, const Source& source, std::size_t max_bytes) {
+  if (text.size() > max_bytes) {
     fail(source, 0,
          "configuration text is " + std::to_string(text.size()) + " bytes; at most " +
-             std::to_string(kMaxTextBytes) + " bytes are accepted");
+             std::to_string(max_bytes) + " bytes are accepted");
   }
   check_encoding(text, source);
   check_nesting(text, source);

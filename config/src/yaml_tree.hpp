@@ -74,8 +74,10 @@ struct YamlNode {
 [[nodiscard]] std::string shown(const YamlNode& node);
 
 /// Parses one YAML document; an empty document gives a kNull root.
-/// @throws YamlError on oversized, binary or malformed text, nesting deeper than kMaxDepth,
-/// anchors, aliases, tags, duplicate keys, non-scalar keys or more than one document.
-[[nodiscard]] YamlNode parse_yaml(std::string_view text, const Source& source);
+/// @throws YamlError on text longer than `max_bytes`, binary or malformed text, nesting deeper
+/// than kMaxDepth, anchors, aliases, tags, duplicate keys, non-scalar keys or more than one
+/// document.
+[[nodiscard]] YamlNode parse_yaml(std::string_view text, const Source& source,
+                                  std::size_t max_bytes = kMaxTextBytes);
 
 }  // namespace flexctl::config::detail

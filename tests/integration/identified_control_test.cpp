@@ -45,8 +45,8 @@ TEST(IdentifiedControl, MpOnTheIdentifiedModelKeepsMostOfTheVibrationReduction) 
       std::filesystem::path(::testing::TempDir()) / "identified_control_test_model.yaml";
   config::write_model_file(file.string(), id.models, app::model_metadata(cfg, "sim", id.report));
 
-  const mpc::PlantStepModels exact = app::step_models_for(cfg, plant, "");
-  const mpc::PlantStepModels identified = app::step_models_for(cfg, plant, file.string());
+  const mpc::PlantStepModels exact = app::step_models_for(cfg, plant, "", false);
+  const mpc::PlantStepModels identified = app::step_models_for(cfg, plant, file.string(), false);
 
   const auto tip = [&](const mpc::PlantStepModels& m, mpc::SchemeKind k) {
     const app::SimulationResult r = app::simulate(cfg, plant, m, k, kDurationS);

@@ -39,7 +39,7 @@ TEST(PaperSimulationMetrics, SimulateReportsTheIndependentReferencesTable4) {
   req.preset = "paper-simulation";
   const config::Config cfg = config::load(req);
   const hal::BeamModel plant(cfg.plant);
-  const mpc::PlantStepModels models = app::step_models_for(cfg, plant, "");
+  const mpc::PlantStepModels models = app::step_models_for(cfg, plant, "", false);
 
   std::ifstream f(FLEXCTL_SOURCE_DIR "/tests/data/golden/paper_simulation_metrics.csv");
   ASSERT_TRUE(f);

@@ -54,7 +54,7 @@ int cmd_analyze(const config::Config& cfg, const AnalyzeOptions& opt) {
   const mpc::SchemeKind kind = mpc::parse_scheme(opt.scheme);
   const hal::BeamModel plant(cfg.plant);
   const bool identified = !opt.model_path.empty();
-  const mpc::PlantStepModels models = step_models_for(cfg, plant, opt.model_path);
+  const mpc::PlantStepModels models = step_models_for(cfg, plant, opt.model_path, opt.force);
   const mpc::AnalysisResult r = analyze_tuning(cfg, plant, kind, models);
   const std::string configured(mpc::to_string(cfg.controller.correction));
   // The slope correction's ramp filter is not in the loop; it is analysed with the bias.

@@ -48,7 +48,7 @@ int cmd_run(const config::Config& cfg, const RunCommandOptions& opt) {
 
   const hal::BeamModel plant(cfg.plant);
   const double ts = period_s(cfg);
-  const mpc::PlantStepModels models = step_models_for(cfg, plant, opt.model_path);
+  const mpc::PlantStepModels models = step_models_for(cfg, plant, opt.model_path, opt.force);
   // Before anything touches the DAQ: an unstable tuning is refused (exit 2) unless forced.
   check_stability(cfg, plant, kind, models, opt.force);
   std::unique_ptr<mpc::Scheme> scheme = build_scheme(cfg, kind, models);

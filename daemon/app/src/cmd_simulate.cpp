@@ -232,7 +232,7 @@ int cmd_simulate(const config::Config& cfg, const SimulateOptions& opt) {
   // metrics' tip store); keeping them mapped saves about a third of the run's CPU in page faults.
   runtime::rt::retain_freed_heap();
   const hal::BeamModel plant(cfg.plant);
-  const mpc::PlantStepModels models = step_models_for(cfg, plant, opt.model_path);
+  const mpc::PlantStepModels models = step_models_for(cfg, plant, opt.model_path, opt.force);
   spdlog::info("step models: {}", opt.model_path.empty()
                                       ? std::string("exact ZOH models of the plant")
                                       : "identified, " + opt.model_path);

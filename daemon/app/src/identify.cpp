@@ -41,6 +41,12 @@ identification::EstimateOptions estimate_options(const config::Config& cfg,
                                                  const identification::StepTestPlan& plan) {
   identification::EstimateOptions o;
   o.model_length = model_length_samples(cfg);
+  try {
+    config::check_model_length(o.model_length, fmt::format("controller.model_length_s ({:g} s)",
+                                                           cfg.controller.model_length_s));
+  } catch (const config::ConfigError& e) {
+    throw std::invalid_argument(e.what());
+  }
   if (o.model_length > plan.hold_samples()) {
     throw std::invalid_argument(fmt::format(
         "controller.model_length_s ({:g} s = {} samples) must be <= identification.hold_s ({:g} "
@@ -208,12 +214,12 @@ identification::Identification estimate_run(const IdentificationRun& run) {
 
 config::ModelMetadata model_metadata(const config::Config& cfg, const std::string& backend,
                                      const identification::IdentificationReport& r) {
+  config::Config as_run = cfg;
+  as_run.daq.backend = backend;
   config::ModelMetadata md;
-  md.rig_name = cfg.rig_name;
+  md.provenance = config::provenance_of(as_run);
   md.git_revision = kGitRevision;
-  md.backend = backend;
   md.samples = r.samples;
-  md.plan = cfg.identification;
   md.noise_v = r.noise_v;
   for (std::size_t cv = 0; cv < 2; ++cv) {
     for (std::size_t mv = 0; mv < 2; ++mv) {

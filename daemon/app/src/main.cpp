@@ -108,6 +108,9 @@ int main(int argc, char** argv) {
   simulate->add_flag("!--no-plots", sim.plots, "With --out, skip the figures");
   simulate->add_option("--model", sim.model_path,
                        "Control with the step models of this file (flexctl identify)");
+  simulate->add_flag("--force", sim.force,
+                     "Use --model even if it was identified with a sensor, gains or ranges that "
+                     "differ from the configuration");
   simulate->footer(
       "Metrics, from the plant's true tip deflection w(L) and joint angle on the sub-step grid;\n"
       "null ('-') where the run does not define them. Beside them the paper's table of the\n"
@@ -137,6 +140,9 @@ int main(int argc, char** argv) {
   analyze->add_flag("--json", analyze_opt.json, "Print one JSON object");
   analyze->add_option("--model", analyze_opt.model_path,
                       "Controllers on the step models of this file (flexctl identify)");
+  analyze->add_flag("--force", analyze_opt.force,
+                    "Use --model even if it was identified with a sensor, gains or ranges that "
+                    "differ from the configuration");
 
   flexctl::app::RunCommandOptions run_opt;
   CLI::App* run = app.add_subcommand(
@@ -151,7 +157,8 @@ int main(int argc, char** argv) {
   run->add_flag("--json", run_opt.json, "Print one JSON object with the loop statistics");
   run->add_option("--out", run_opt.out_dir, "Directory for telemetry.csv and the fault report");
   run->add_flag("--force", run_opt.force,
-                "Arm even if flexctl analyze predicts an unstable closed loop");
+                "Arm even if flexctl analyze predicts an unstable or unknown closed loop, or "
+                "--model was identified with a sensor, gains or ranges that differ");
   run->add_option("--model", run_opt.model_path,
                   "Control with the step models of this file (flexctl identify)");
 

@@ -61,8 +61,35 @@ mpc::RigLimits rig_limits(const config::Config& cfg) noexcept {
   return r;
 }
 
+void check_provenance(const config::ModelFile& file, const config::Config& cfg, bool force) {
+  const std::vector<config::ProvenanceMismatch> diff =
+      config::compare_provenance(file.metadata.provenance, cfg);
+  std::string meaning;
+  std::string informational;
+  for (const config::ProvenanceMismatch& d : diff) {
+    std::string& list =
+        d.effect == config::ProvenanceEffect::kMeaning ? meaning : informational;
+    list += fmt::format("{}{} (model {}, configuration {})", list.empty() ? "" : ", ", d.key,
+                        d.recorded, d.configured);
+  }
+  const std::string where = "model file " + file.path;
+  if (!informational.empty()) {
+    spdlog::warn("{} was identified with other settings that do not change its meaning: {}", where,
+                 informational);
+  }
+  if (meaning.empty()) return;
+  const std::string what = where + " was identified with settings that change what its models " +
+                           "mean: " + meaning;
+  if (!force) {
+    throw std::invalid_argument(what +
+                                "; identify the model again with this configuration, or --force "
+                                "to use it anyway");
+  }
+  spdlog::warn("{}; used because of --force", what);
+}
+
 mpc::PlantStepModels step_models_for(const config::Config& cfg, const hal::BeamModel& plant,
-                                     const std::string& model_path) {
+                                     const std::string& model_path, bool force) {
   const double ts = period_s(cfg);
   const int length = model_length_samples(cfg);
   if (model_path.empty()) return exact_step_models(plant, ts, length);
@@ -74,6 +101,7 @@ mpc::PlantStepModels step_models_for(const config::Config& cfg, const hal::BeamM
   } catch (const config::ConfigError& e) {
     throw std::invalid_argument(e.what());  // the reader's message names the file and line
   }
+  check_provenance(file, cfg, force);
   const std::string where = "model file " + model_path;
   mpc::PlantStepModels out;
   out.ts_s = file.models.ts_s;
@@ -97,8 +125,11 @@ mpc::PlantStepModels step_models_for(const config::Config& cfg, const hal::BeamM
                          : "self-regulating") +
             "; the identification did not see the plant's structure: identify again");
       }
-      out.pair[static_cast<std::size_t>(cv)][static_cast<std::size_t>(mv)] =
-          mpc::StepModel(m.coefficients().head(length), integrating);
+      const auto ucv = static_cast<std::size_t>(cv);
+      const auto umv = static_cast<std::size_t>(mv);
+      out.pair[ucv][umv] = mpc::StepModel(m.coefficients().head(length), integrating);
+      const Eigen::VectorXd& sigma = file.models.coefficient_sigma[ucv][umv];
+      if (sigma.size() > 0) out.coefficient_sigma[ucv][umv] = sigma.head(length);
     }
   }
   out.identified = true;
@@ -106,10 +137,6 @@ mpc::PlantStepModels step_models_for(const config::Config& cfg, const hal::BeamM
   if (file_length > length) {
     spdlog::info("{}: using the first {} of {} coefficients per pair (controller.model_length_s)",
                  where, length, file_length);
-  }
-  if (!file.metadata.rig_name.empty() && file.metadata.rig_name != cfg.rig_name) {
-    spdlog::warn("{} was identified on rig '{}', this configuration is rig '{}'", where,
-                 file.metadata.rig_name, cfg.rig_name);
   }
   return out;
 }

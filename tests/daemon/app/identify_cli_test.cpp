@@ -1,7 +1,10 @@
 // The model file's round trip through the flexctl binary: identify on the simulated rig, then
 // simulate --model with it, and every way a model file can be unfit (corrupted digit,
 // truncation, another Ts, a missing pair, too short) refused with exit code 2 and a message
-// that names the problem; identify's travel-limit abort exits 3 with 0 V outputs.
+// that names the problem; identify's travel-limit abort exits 3 with 0 V outputs. A model
+// identified with another sensor or other amplifier gains is refused by every command that
+// takes --model unless --force, which names the settings in a warning; another rig name only
+// warns.
 
 #include <gtest/gtest.h>
 #include <sys/wait.h>
@@ -175,6 +178,52 @@ TEST_F(IdentifyCli, RunRefusesAMissingModelFileBeforeTouchingTheDaq) {
       flexctl("run --scheme MP --duration 0.1 --model " + (dir_ / "no-such-model.yaml").string());
   EXPECT_EQ(r.code, 2) << r.output;
   EXPECT_TRUE(contains(r.output, "no-such-model.yaml")) << r.output;
+}
+
+TEST_F(IdentifyCli, APvdfModelOnTheStrainGaugeRigIsRefusedUnlessForced) {
+  const fs::path pvdf = dir_ / "pvdf.yaml";
+  const Result id = flexctl("identify --preset paper-simulation --out " + pvdf.string());
+  ASSERT_EQ(id.code, 0) << id.output;
+  const std::string named = "plant.vibration_sensor (model pvdf, configuration strain_gauge)";
+  for (const std::string cmd :
+       {"run --scheme MP --duration 0.2", "simulate --scheme MP --duration 1", "analyze"}) {
+    const Result r = flexctl(cmd + " --model " + pvdf.string());
+    EXPECT_EQ(r.code, 2) << cmd << "\n" << r.output;
+    EXPECT_TRUE(contains(r.output, named)) << cmd << "\n" << r.output;
+    EXPECT_TRUE(contains(r.output, "--force")) << cmd << "\n" << r.output;
+  }
+  // Forced, the run arms (the warning names the same setting); 0.2 s is too short to diverge.
+  const Result forced = flexctl("run --scheme MP --duration 0.2 --force --model " + pvdf.string());
+  EXPECT_EQ(forced.code, 0) << forced.output;
+  EXPECT_TRUE(contains(forced.output, named)) << forced.output;
+  // paper-simulation's amplifiers are 1 V/V: named too.
+  EXPECT_TRUE(contains(forced.output, "amplifiers.pzt.gain_v_per_v (model 1, configuration 20)"))
+      << forced.output;
+  EXPECT_TRUE(contains(forced.output, "used because of --force")) << forced.output;
+}
+
+TEST_F(IdentifyCli, AModelTakenWithOtherAmplifierGainsIsRefusedNamingThem) {
+  const fs::path other = dir_ / "other_gain.yaml";
+  const Result id = flexctl("identify --set amplifiers.pzt.gain_v_per_v=15 --out " + other.string());
+  ASSERT_EQ(id.code, 0) << id.output;
+  const Result r = simulate_with(other);
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_TRUE(contains(r.output, "amplifiers.pzt.gain_v_per_v (model 15, configuration 20)"))
+      << r.output;
+  const Result forced = simulate_with(other, "--force");
+  EXPECT_EQ(forced.code, 0) << forced.output;
+  EXPECT_TRUE(contains(forced.output, "amplifiers.pzt.gain_v_per_v (model 15, configuration 20)"))
+      << forced.output;
+  EXPECT_TRUE(contains(forced.output, "used because of --force")) << forced.output;
+}
+
+TEST_F(IdentifyCli, AnotherRigNameOnlyWarns) {
+  ASSERT_EQ(identify_.code, 0) << identify_.output;
+  const Result r = simulate_with(model(), "--set rig_name=bench-2");
+  EXPECT_EQ(r.code, 0) << r.output;
+  EXPECT_TRUE(contains(r.output, "rig_name (model \"lab-rig\", configuration \"bench-2\")"))
+      << r.output;
+  EXPECT_TRUE(contains(r.output, "do not change its meaning")) << r.output;
 }
 
 TEST_F(IdentifyCli, TravelLimitAbortsWithZeroOutputsAndExitCode3) {

@@ -241,7 +241,7 @@ TEST_F(IdentifyLoop, AModelLongerThanTheHoldIsRefusedNamingBothKeys) {
 TEST_F(IdentifyLoop, StepModelsForIsTheExactModelWithoutAFileAndChecksAFilesStructure) {
   const int nm = model_length_samples(cfg_);
   const mpc::PlantStepModels exact = exact_step_models(*plant_, period_s(cfg_), nm);
-  const mpc::PlantStepModels none = step_models_for(cfg_, *plant_, "");
+  const mpc::PlantStepModels none = step_models_for(cfg_, *plant_, "", false);
   for (std::size_t cv = 0; cv < 2; ++cv) {
     for (std::size_t mv = 0; mv < 2; ++mv) {
       EXPECT_EQ(none.pair[cv][mv].coefficients(), exact.pair[cv][mv].coefficients());
@@ -255,9 +255,11 @@ TEST_F(IdentifyLoop, StepModelsForIsTheExactModelWithoutAFileAndChecksAFilesStru
   flat.pair[0][0] = mpc::StepModel(exact.pair[0][0].coefficients(), false);
   const std::string file =
       (std::filesystem::path(::testing::TempDir()) / "identify_test_flat_theta.yaml").string();
-  config::write_model_file(file, flat, config::ModelMetadata{});
+  config::ModelMetadata md;
+  md.provenance = config::provenance_of(cfg_);
+  config::write_model_file(file, flat, md);
   try {
-    (void)step_models_for(cfg_, *plant_, file);
+    (void)step_models_for(cfg_, *plant_, file, false);
     FAIL() << "accepted a self-regulating theta <- v_m";
   } catch (const std::invalid_argument& e) {
     const std::string m = e.what();
@@ -266,8 +268,8 @@ TEST_F(IdentifyLoop, StepModelsForIsTheExactModelWithoutAFileAndChecksAFilesStru
   }
 
   // The exact models through a file come back bit for bit (the writer keeps every digit).
-  config::write_model_file(file, exact, config::ModelMetadata{});
-  const mpc::PlantStepModels back = step_models_for(cfg_, *plant_, file);
+  config::write_model_file(file, exact, md);
+  const mpc::PlantStepModels back = step_models_for(cfg_, *plant_, file, false);
   for (std::size_t cv = 0; cv < 2; ++cv) {
     for (std::size_t mv = 0; mv < 2; ++mv) {
       EXPECT_EQ(back.pair[cv][mv].coefficients(), exact.pair[cv][mv].coefficients());

@@ -328,7 +328,7 @@ TEST(Server, IdentifyWritesAModelFileIntoTheRunDirectory) {
   EXPECT_TRUE(std::filesystem::is_regular_file(model)) << model;
   const config::Config cfg = sim_config();
   const hal::BeamModel plant(cfg.plant);
-  EXPECT_NO_THROW((void)step_models_for(cfg, plant, model));
+  EXPECT_NO_THROW((void)step_models_for(cfg, plant, model, false));
 }
 
 TEST(Server, RunEndsByDurationAndRefusesBadSetpoints) {

@@ -42,6 +42,10 @@ struct PlantStepModels {
   /// Identified (noisy) rather than the exact plant's: a realisation of them needs
   /// kIdentifiedRelativeThreshold instead of the exact models' default.
   bool identified = false;
+  /// Identified models: per pair [cv][mv], the standard deviation of each coefficient's
+  /// estimation error, Nm values [CV units per MV unit]; empty when unknown (and for exact
+  /// models).
+  std::array<std::array<Eigen::VectorXd, 2>, 2> coefficient_sigma;
 };
 
 }  // namespace flexctl::mpc

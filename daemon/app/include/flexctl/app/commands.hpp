@@ -27,6 +27,7 @@ struct SimulateOptions {
   std::string out_dir;         ///< telemetry CSV and figures per scheme; empty = none
   bool plots = true;           ///< run tools/plot_simulation.py when out_dir is set
   std::string model_path;      ///< identified model file (step_models_for); empty = exact models
+  bool force = false;          ///< use a model file whose provenance differs in meaning
 };
 [[nodiscard]] int cmd_simulate(const config::Config& cfg, const SimulateOptions& opt);
 
@@ -44,6 +45,7 @@ struct AnalyzeOptions {
   std::string scheme = "MP";  ///< NC, MC, PC, MP or MIMO
   bool json = false;          ///< DESIGN.md section 7's JSON instead of text
   std::string model_path;     ///< controllers on this model file's step models; empty = exact
+  bool force = false;         ///< use a model file whose provenance differs in meaning
 };
 [[nodiscard]] int cmd_analyze(const config::Config& cfg, const AnalyzeOptions& opt);
 
@@ -54,8 +56,10 @@ struct RunCommandOptions {
   double duration_s = 0.0;    ///< [s]; 0 = until SIGINT / SIGTERM or a fault
   bool json = false;          ///< one JSON object (metrics on sim, loop statistics)
   std::string out_dir;        ///< telemetry CSV and fault report; empty = a temporary directory
-  bool force = false;         ///< arm even if the predicted closed loop is unstable
-  std::string model_path;     ///< identified model file (step_models_for); empty = exact models
+  /// Arm even if the predicted closed loop is unstable or unknown, or the model file's
+  /// provenance differs in meaning.
+  bool force = false;
+  std::string model_path;  ///< identified model file (step_models_for); empty = exact models
 };
 [[nodiscard]] int cmd_run(const config::Config& cfg, const RunCommandOptions& opt);
 

@@ -8,6 +8,7 @@
 #include <string>
 
 #include "flexctl/config/config.hpp"
+#include "flexctl/config/model_file.hpp"
 #include "flexctl/hal/beam_model.hpp"
 #include "flexctl/mpc/scheme.hpp"
 #include "flexctl/mpc/step_model.hpp"
@@ -44,12 +45,20 @@ namespace flexctl::app {
 ///   coefficients would have to be invented;
 /// - the pairs must have the plant's structure: theta <- v_m integrating (the joint angle
 ///   integrates the motor voltage), the other three self-regulating; anything else would make
-///   the DMC extrapolate the wrong tail.
+///   the DMC extrapolate the wrong tail;
+/// - its provenance must match the configuration (check_provenance, `force` as there).
 /// @throws std::invalid_argument (exit code 2) whose message names the file and what is wrong.
 /// @note Not real-time safe.
 [[nodiscard]] mpc::PlantStepModels step_models_for(const config::Config& cfg,
                                                    const hal::BeamModel& plant,
-                                                   const std::string& model_path);
+                                                   const std::string& model_path, bool force);
+
+/// The one comparison of a model file's provenance with the configuration it is used with
+/// (config::compare_provenance): a key that changes the models' meaning (sensor, gains, ranges)
+/// is refused, naming every such key with both values, unless `force`, which logs the same list
+/// as a warning; keys that do not (rig name, channels, limits, plan) only warn.
+/// @throws std::invalid_argument (exit code 2). @note Not real-time safe.
+void check_provenance(const config::ModelFile& file, const config::Config& cfg, bool force);
 
 /// What the observer correction needs besides the tuning: the potentiometer ADC step (0 with an
 /// ideal DAQ) and the realisation threshold of the models (kIdentifiedRelativeThreshold for
