@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <random>
 #include <sstream>
 #include <string>
 #include <utility>
@@ -321,6 +322,54 @@ FirFit fit_almost_unregularised(const FirNormalEquations& eq, Mv mv) {
   }
 }
 
+/// Noise records the coefficient noise is estimated from: the scatter of a standard deviation
+/// over K draws is 1 / sqrt(2 K), 12.5 % at 32.
+constexpr int kNoiseDraws = 32;
+/// Seed of the noise records, so that identifying the same recording twice gives the same file.
+constexpr std::uint64_t kNoiseSeed = 0x5eed'f1e7;
+
+/// Standard deviation of each step coefficient a_1..a_n that the estimation's own noise causes
+/// [CV per MV]: the same linear estimator (FIR length nf, the ridge weights it used, the slope
+/// of an integrating pair refitted as the detection fit does, the tail rule beyond nf) applied
+/// to kNoiseDraws records of white noise with the fit's residual variance `s2` on the block's
+/// input. The estimator is linear and unbiased on pure noise, so the root mean square of the
+/// draws at each lag is that lag's standard deviation.
+Eigen::VectorXd coefficient_sigma(const BlockRecord& block, Eigen::Index nf, Eigen::Index n,
+                                  double s2, bool integrating, double detection_relative,
+                                  double final_relative, int seed_offset) {
+  const Eigen::Index length = block.u.size();
+  std::mt19937_64 rng(kNoiseSeed + static_cast<std::uint64_t>(seed_offset));
+  std::normal_distribution<double> gauss(0.0, std::sqrt(std::max(s2, 0.0)));
+  Eigen::MatrixXd noise(length, kNoiseDraws);
+  for (Eigen::Index j = 0; j < kNoiseDraws; ++j) {
+    for (Eigen::Index t = 0; t < length; ++t) noise(t, j) = gauss(rng);
+  }
+  const FirNormalEquations eq = fir_normal_equations(
+      std::span<const double>(block.u.data(), static_cast<std::size_t>(length)), noise, nf,
+      block.first_row, block.x);
+  Eigen::MatrixXd held = Eigen::MatrixXd::Zero(kExtraColumns, kNoiseDraws);
+  FirOptions fixed;
+  fixed.rule = LambdaRule::kFixed;
+  if (integrating) {
+    fixed.fixed_relative = detection_relative;
+    const std::vector<FirFit> ramp = fit_fir(eq, fixed);
+    for (Eigen::Index j = 0; j < kNoiseDraws; ++j) {
+      held(kIntegrated, j) = ramp[static_cast<std::size_t>(j)].extra(kIntegrated);
+    }
+  }
+  fixed.fixed_relative = final_relative;
+  const std::vector<FirFit> fits = fit_fir(eq.reduced({kConstant, kTrend}, held), fixed);
+  Eigen::VectorXd sum2 = Eigen::VectorXd::Zero(n);
+  for (Eigen::Index j = 0; j < kNoiseDraws; ++j) {
+    const double slope = held(kIntegrated, j);
+    Eigen::VectorXd g(n);
+    g.head(nf) = fits[static_cast<std::size_t>(j)].h.array() + slope;
+    g.tail(n - nf).setConstant(slope);
+    sum2 += cumsum(g).cwiseAbs2();
+  }
+  return (sum2 / static_cast<double>(kNoiseDraws)).cwiseSqrt();
+}
+
 }  // namespace
 
 Recording::Recording(std::int64_t capacity) {
@@ -378,6 +427,7 @@ Identification estimate(const StepTestPlan& plan, const Recording& recording,
   report.ts_s = plan.period_s();
   report.samples = plan.length();
   result.models.ts_s = plan.period_s();
+  result.models.identified = true;
 
   // Noise per CV: median detrended spread of the rest segments.
   std::array<double, 2> floors{};
@@ -563,7 +613,10 @@ Identification estimate(const StepTestPlan& plan, const Recording& recording,
       mpc::StepModel& model = result.models.pair[ucv][umv];
       try {
         model = mpc::StepModel(std::move(a), pr.integrating);
-      } catch (const std::invalid_argument& e) {
+        result.models.coefficient_sigma[ucv][umv] =
+            coefficient_sigma(block, nf, n, fit.residual_variance(rows), pr.integrating,
+                              ramp.lambda / scale, fit.lambda / scale, 2 * mvi + cv);
+      } catch (const std::exception& e) {
         fail(std::string(cv_name(cv)) + "/" + std::string(to_string(mv)) + ": " + e.what());
       }
       pr.slope = model.slope();

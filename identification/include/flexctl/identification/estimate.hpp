@@ -48,6 +48,13 @@
 ///    this form 0.1 %.
 /// 7. 95 % settling time and suggested prediction horizon, fit quality (normalised residual
 ///    against the averaged response, residual against the noise) and significance.
+/// 8. Coefficient noise (PlantStepModels::coefficient_sigma): the estimator of steps 4-6 is
+///    linear in the record, so its error from white noise with the fit's residual variance is
+///    what it makes of such noise alone. 32 seeded noise records on the block's own input go
+///    through the same FIR length, ridge weights and slope refit; the root mean square of
+///    their step coefficients at each lag is that lag's sigma. It grows with the lag (a_k sums
+///    k pulse coefficients, and an integrating pair's slope error adds k times its own), and it
+///    is what the stability verdict weighs a realisation's misfit against.
 ///
 /// With a PRBS plan each block is one record (no repeats to average); the rest is the same.
 
