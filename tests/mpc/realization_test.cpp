@@ -12,6 +12,7 @@
 #include <numbers>
 #include <random>
 #include <stdexcept>
+#include <string>
 #include <vector>
 
 #include "flexctl/hal/beam_model.hpp"
@@ -337,6 +338,93 @@ TEST(RealizationTest, RejectsBadInput) {
   const Realization r = realize({{m}}, 0.01);
   EXPECT_THROW((void)step_response(r, 1, 0, 5), std::invalid_argument);
   EXPECT_THROW((void)step_response(r, 0, 0, -1), std::invalid_argument);
+}
+
+/// `models` with white noise of rms `sigma_h` added to every pulse coefficient, and the
+/// standard deviation that gives each step coefficient (sigma_h sqrt(k): a_k sums k of them).
+struct NoisyModels {
+  std::vector<std::vector<StepModel>> models;
+  std::vector<std::vector<Eigen::VectorXd>> sigma;
+};
+
+NoisyModels with_pulse_noise(const std::vector<std::vector<StepModel>>& clean, double sigma_h,
+                             std::mt19937& rng) {
+  std::normal_distribution<double> gauss(0.0, sigma_h);
+  NoisyModels out;
+  for (std::size_t i = 0; i < clean.size(); ++i) {
+    out.models.emplace_back();
+    out.sigma.emplace_back();
+    for (const StepModel& s : clean[i]) {
+      Eigen::VectorXd a = s.coefficients();
+      Eigen::VectorXd sd(a.size());
+      double walk = 0.0;
+      for (Eigen::Index k = 0; k < a.size(); ++k) {
+        walk += gauss(rng);
+        a(k) += walk;
+        sd(k) = sigma_h * std::sqrt(static_cast<double>(k + 1));
+      }
+      out.models.back().emplace_back(a, s.integrating());
+      out.sigma.back().push_back(sd);
+    }
+  }
+  return out;
+}
+
+// Pulse noise of 1e-4 against unit-order gains: the system's modes stand far above the noise
+// floor, so the realisation that fits within the noise has the system's order and poles to
+// within what that noise moves them (1e-3 in the z-plane, a hundred times the noise).
+constexpr double kPulseNoise = 1e-4;
+constexpr double kNoisyPoleTolerance = 1e-3;
+
+TEST(RealizationWithinNoise, ModelsOfAStableSystemWithTheirNoiseFitAtTheSystemsOrder) {
+  std::mt19937 rng{11};
+  for (int trial = 0; trial < 3; ++trial) {
+    const Lti s = random_stable(rng, 3, 2, 2, 2);
+    const NoisyModels noisy = with_pulse_noise(step_models(s, 400, false), kPulseNoise, rng);
+    const NoiseRealization r = realize_within_noise(noisy.models, noisy.sigma, 0.01);
+    ASSERT_TRUE(r.fits) << "trial " << trial << ": " << r.why;
+    EXPECT_TRUE(r.why.empty());
+    EXPECT_LE(r.floor_order, 8) << "trial " << trial;
+    EXPECT_EQ(r.realization.order(), 8) << "trial " << trial;
+    EXPECT_GT(r.noise_floor, 0.0);
+    EXPECT_LE(r.misfit.maxCoeff(), NoiseRealizationOptions{}.max_mean_square);
+    if (r.realization.order() == 8) expect_same_poles(r.realization.A, s.A, kNoisyPoleTolerance);
+  }
+}
+
+TEST(RealizationWithinNoise, IntegratingModelsKeepTheirExactIntegrator) {
+  std::mt19937 rng{5};
+  const Lti s = with_integrator(random_stable(rng, 2, 1, 2, 2), 0.05);
+  const NoisyModels noisy = with_pulse_noise(step_models(s, 400, true), kPulseNoise, rng);
+  const NoiseRealization r = realize_within_noise(noisy.models, noisy.sigma, 0.01);
+  ASSERT_TRUE(r.fits) << r.why;
+  EXPECT_EQ(r.realization.integrator_states, 1);
+}
+
+TEST(RealizationWithinNoise, ANoiseClaimFarBelowTheRealOneFitsNothingAndSaysWhy) {
+  std::mt19937 rng{3};
+  const Lti s = random_stable(rng, 3, 2, 2, 2);
+  NoisyModels noisy = with_pulse_noise(step_models(s, 400, false), kPulseNoise, rng);
+  // A thousand times too confident: no realisation of up to 40 states reproduces white noise
+  // to within a thousandth of its size.
+  for (auto& row : noisy.sigma) {
+    for (Eigen::VectorXd& sd : row) sd *= 1e-3;
+  }
+  const NoiseRealization r = realize_within_noise(noisy.models, noisy.sigma, 0.01);
+  EXPECT_FALSE(r.fits);
+  EXPECT_NE(r.why.find("noise standard deviations"), std::string::npos) << r.why;
+}
+
+TEST(RealizationWithinNoise, RejectsSigmaOfTheWrongShapeOrSign) {
+  std::mt19937 rng{1};
+  const Lti s = random_stable(rng, 1, 1, 1, 1);
+  const NoisyModels noisy = with_pulse_noise(step_models(s, 100, false), kPulseNoise, rng);
+  std::vector<std::vector<Eigen::VectorXd>> short_sigma = noisy.sigma;
+  short_sigma[0][0].conservativeResize(50);
+  EXPECT_THROW((void)realize_within_noise(noisy.models, short_sigma, 0.01), std::invalid_argument);
+  std::vector<std::vector<Eigen::VectorXd>> negative = noisy.sigma;
+  negative[0][0](3) = -1.0;
+  EXPECT_THROW((void)realize_within_noise(noisy.models, negative, 0.01), std::invalid_argument);
 }
 
 }  // namespace

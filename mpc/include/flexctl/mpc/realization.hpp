@@ -9,6 +9,7 @@
 #include <future>
 #include <list>
 #include <mutex>
+#include <string>
 #include <vector>
 
 #include "flexctl/mpc/dmc_model.hpp"
@@ -129,6 +130,59 @@ class RealizationCache {
   mutable std::mutex mutex_;
   std::list<Entry> entries_;  // a list: entries stay put while others are added
 };
+
+/// Settings of realize_within_noise.
+struct NoiseRealizationOptions {
+  /// Time the Hankel matrix spans [s]: several periods of the slowest beam mode (the first,
+  /// near 2 Hz), whatever the sample time, so that each mode stands out of the noise by its
+  /// energy over that window.
+  double hankel_window_s = 1.5;
+  /// Largest ERA order tried (the exact integrators come on top) [states].
+  int max_order = 40;
+  /// A realisation fits within the noise when, for every pair, the mean of ((realised a_k -
+  /// a_k) / sigma_k)^2 is at most this, over all Nm coefficients and over the Hankel window.
+  /// A realisation of the true plant scores about 1 (its misfit is the noise); the coefficient
+  /// noise is correlated over lags (a_k sums k pulse coefficients), so one noise record's mean
+  /// scatters like a chi-square of few degrees of freedom, and 9 (3 sigma in root mean square)
+  /// leaves it room while a missing mode of the size of the noise fails.
+  double max_mean_square = 9.0;
+  /// sigma below this fraction of a pair's peak |a_k| counts as this: below it the ERA's own
+  /// rounding, not the identification, limits how well a realisation can fit.
+  double sigma_floor_relative = 1e-6;
+};
+
+/// A realisation whose order is chosen against the models' noise, and whether it fits them
+/// within that noise.
+struct NoiseRealization {
+  bool fits = false;        ///< a stable realisation within the noise was found
+  Realization realization;  ///< the fitting one; otherwise the last one tried
+  /// Hankel singular values above the noise floor: the order the search starts from.
+  Eigen::Index floor_order = 0;
+  /// Noise floor of the Hankel singular values, relative to sigma_1 [-].
+  double noise_floor = 0.0;
+  /// n_cv x n_mv: mean squared misfit in noise standard deviations over all Nm coefficients,
+  /// and over the Hankel window, of `realization`.
+  Eigen::MatrixXd misfit, early_misfit;
+  std::string why;  ///< what no order passed, when !fits
+};
+
+/// Realises step models with their per-coefficient noise `sigma` (same shape, Nm values per
+/// pair) by the ERA of `realize`, with the order chosen against the noise:
+/// - the noise floor of the Hankel singular values is the expected spectral norm of the noise
+///   in the same (scaled) Hankel matrix, sigma_h sqrt(L ln L) for pulse noise of rms sigma_h
+///   over an L-row-plus-column Hankel (Meckes 2007), sigma_h from sigma (a pulse coefficient is
+///   the difference of two step coefficients);
+/// - from the number of singular values above it, the order grows until the realisation's
+///   ERA part is stable (|z| < 1; the integrators are exact) and its step responses fit every
+///   pair within the noise (NoiseRealizationOptions::max_mean_square);
+/// - if no order up to the cap passes, `fits` is false and `why` names the test that failed at
+///   the best order tried.
+/// @throws std::invalid_argument as `realize`, or on sigma of the wrong shape or negative.
+/// Not real-time safe.
+[[nodiscard]] NoiseRealization realize_within_noise(
+    const std::vector<std::vector<StepModel>>& models,
+    const std::vector<std::vector<Eigen::VectorXd>>& sigma, double ts_s,
+    const NoiseRealizationOptions& options = {});
 
 /// Unit-step response of CV i to MV j of a realisation from rest, k = 1..n: n entries.
 /// @throws std::invalid_argument on an index out of range or n < 0.
