@@ -347,7 +347,8 @@ NoiseRealization realize_within_noise(const std::vector<std::vector<StepModel>>&
   const Eigen::Index window = std::min(nm, b.rows + b.blocks);
   const Eigen::Index last = std::min<Eigen::Index>(options.max_order, b.sigma.size());
   double best_score = std::numeric_limits<double>::infinity();
-  std::string best_why = "no order to try";
+  std::string best_why = std::to_string(out.floor_order) +
+                         " Hankel singular values are above the noise floor, more than the cap";
   for (Eigen::Index n = std::max<Eigen::Index>(1, out.floor_order); n <= last; ++n) {
     Realization r = era_realization(b, n, true, models);
     double radius = 0.0;
