@@ -29,3 +29,9 @@ flexctl_add_test(integration_identified_control_test
   SOURCES identified_control_test.cpp
   LIBS flexctl::app
   LABELS integration)
+
+# The stability verdict on identified models against the exact-model one, over seeds and tunings.
+flexctl_add_test(integration_verdict_bank_test
+  SOURCES verdict_bank_test.cpp
+  LIBS flexctl::app
+  LABELS integration)

@@ -55,7 +55,8 @@ int cmd_analyze(const config::Config& cfg, const AnalyzeOptions& opt) {
   const hal::BeamModel plant(cfg.plant);
   const bool identified = !opt.model_path.empty();
   const mpc::PlantStepModels models = step_models_for(cfg, plant, opt.model_path, opt.force);
-  const mpc::AnalysisResult r = analyze_tuning(cfg, plant, kind, models);
+  const TuningAnalysis a = analyze_tuning(cfg, plant, kind, models);
+  const mpc::AnalysisResult& r = a.result;
   const std::string configured(mpc::to_string(cfg.controller.correction));
   // The slope correction's ramp filter is not in the loop; it is analysed with the bias.
   const char* modelled = r.observers > 0 ? "observer" : "bias";
@@ -64,7 +65,10 @@ int cmd_analyze(const config::Config& cfg, const AnalyzeOptions& opt) {
     JsonWriter j;
     j.begin_object().key("scheme").value(mpc::to_string(kind));
     j.key("model").value(identified ? opt.model_path : std::string("exact"));
-    j.key("stable").value(r.stable).key("spectral_radius").value(r.spectral_radius);
+    j.key("stable").value(a.verdict == StabilityVerdict::kStable);
+    j.key("verdict").value(to_string(a.verdict));
+    if (!a.why.empty()) j.key("verdict_why").value(a.why);
+    j.key("spectral_radius").value(r.spectral_radius);
     j.key("exact_models").value(r.exact_models);
     j.key("correction_modelled").value(modelled).key("correction_configured").value(configured);
     j.key("observers").value(static_cast<long long>(r.observers));
@@ -99,8 +103,9 @@ int cmd_analyze(const config::Config& cfg, const AnalyzeOptions& opt) {
               cfg.preset.c_str(), std::string(mpc::to_string(kind)).c_str(), cfg.loop.period_ms,
               identified ? opt.model_path.c_str() : "exact ZOH");
   const std::size_t marginal = r.marginal_poles.size();
+  static constexpr const char* kVerdictText[] = {"stable", "UNSTABLE", "UNKNOWN"};
   std::printf("%-28s %s: spectral radius %.6f over %zu of %zu poles", "closed loop",
-              r.stable ? "stable" : "UNSTABLE", r.spectral_radius, r.counted_poles.size(),
+              kVerdictText[static_cast<int>(a.verdict)], r.spectral_radius, r.counted_poles.size(),
               r.poles.size());
   if (marginal > 0) std::printf(", %zu marginal listed apart", marginal);
   std::printf("\n");
@@ -137,10 +142,13 @@ int cmd_analyze(const config::Config& cfg, const AnalyzeOptions& opt) {
     std::printf("\n");
   }
   if (identified) {
-    std::printf(
-        "note: with identified models the loop is that of their realisation, whose noise-fitted "
-        "modes near Nyquist can sit on the unit circle where the FIR controller has none; "
-        "confirm with flexctl simulate --model\n");
+    if (a.verdict == StabilityVerdict::kUnknown) {
+      std::printf("no verdict: %s; the loop shown is the ERA's, not trustworthy\n", a.why.c_str());
+    } else {
+      std::printf(
+          "note: identified models: the loop is that of a realisation that reproduces their step "
+          "responses within the identification's noise\n");
+    }
   }
   if (cfg.controller.correction == mpc::Correction::kSlope) {
     std::printf(

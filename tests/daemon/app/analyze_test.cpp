@@ -30,7 +30,7 @@ mpc::AnalysisResult analyze(const config::Config& cfg, mpc::SchemeKind k) {
   const hal::BeamModel plant(cfg.plant);
   const mpc::PlantStepModels models =
       exact_step_models(plant, period_s(cfg), model_length_samples(cfg));
-  return analyze_tuning(cfg, plant, k, models);
+  return analyze_tuning(cfg, plant, k, models).result;
 }
 
 struct Tuning {
