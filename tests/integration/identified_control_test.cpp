@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <optional>
 
+#include "../support/identify_on_sim.hpp"
 #include "flexctl/app/identify.hpp"
 #include "flexctl/app/setup.hpp"
 #include "flexctl/app/simulate.hpp"
@@ -32,18 +33,9 @@ TEST(IdentifiedControl, MpOnTheIdentifiedModelKeepsMostOfTheVibrationReduction) 
   const hal::BeamModel plant(cfg.plant);
 
   // Identify on the simulated rig, through the loop, in stepped time.
-  hal::SimDaq sim(plant, cfg.amplifiers, cfg.daq, cfg.sim, app::period_s(cfg));
-  runtime::RunOptions ro;
-  ro.mode = runtime::LoopMode::kStepped;
-  ro.sensors = runtime::sensor_context(cfg);
-  ro.handle_signals = false;
-  app::IdentificationRun run(cfg, sim, ro);
-  run.start();
-  ASSERT_EQ(run.wait(), runtime::LoopExit::kDurationElapsed);
-  const identification::Identification id = app::estimate_run(run);
   const std::filesystem::path file =
       std::filesystem::path(::testing::TempDir()) / "identified_control_test_model.yaml";
-  config::write_model_file(file.string(), id.models, app::model_metadata(cfg, "sim", id.report));
+  testing_support::identify_on_sim(cfg, plant, file);
 
   const mpc::PlantStepModels exact = app::step_models_for(cfg, plant, "", false);
   const mpc::PlantStepModels identified = app::step_models_for(cfg, plant, file.string(), false);

@@ -13,6 +13,7 @@
 #include <string>
 #include <vector>
 
+#include "../support/identify_on_sim.hpp"
 #include "flexctl/app/analyze.hpp"
 #include "flexctl/app/identify.hpp"
 #include "flexctl/app/setup.hpp"
@@ -63,19 +64,10 @@ config::Config load(const std::string& preset, const std::string& set, std::uint
 /// Models identified on the simulated rig of `cfg` through the loop, read back as `run` reads
 /// them.
 mpc::PlantStepModels identify(const config::Config& cfg, const hal::BeamModel& plant) {
-  hal::SimDaq sim(plant, cfg.amplifiers, cfg.daq, cfg.sim, app::period_s(cfg));
-  runtime::RunOptions ro;
-  ro.mode = runtime::LoopMode::kStepped;
-  ro.sensors = runtime::sensor_context(cfg);
-  ro.handle_signals = false;
-  app::IdentificationRun run(cfg, sim, ro);
-  run.start();
-  EXPECT_EQ(run.wait(), runtime::LoopExit::kDurationElapsed);
-  const identification::Identification id = app::estimate_run(run);
   const std::filesystem::path file =
       std::filesystem::path(::testing::TempDir()) /
       ("verdict_bank_" + cfg.preset + "_" + std::to_string(cfg.sim.seed) + ".yaml");
-  config::write_model_file(file.string(), id.models, app::model_metadata(cfg, "sim", id.report));
+  testing_support::identify_on_sim(cfg, plant, file);
   return app::step_models_for(cfg, plant, file.string(), false);
 }
 
