@@ -109,7 +109,7 @@ int run_locally(const config::Config& base, const RunCommandOptions& opt) {
   if (!opt.out_dir.empty()) prepare_out_dir(opt.out_dir, opt.overwrite);
   const DaqLock lock(cfg, "", false);
   const hal::BeamModel plant(cfg.plant);
-  const ModelChoice models = choose_models(cfg, plant, opt.model_path);
+  const ModelChoice models = choose_models(cfg, plant, opt.model_path, opt.force);
   Rig rig = open_rig(cfg, plant, true);
   const std::filesystem::path dir = opt.out_dir.empty() ? new_run_dir(kDefaultRunsDir, opt.scheme)
                                                         : std::filesystem::path(opt.out_dir);

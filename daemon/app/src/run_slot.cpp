@@ -134,7 +134,7 @@ StartResult RunSlot::start_run(const RunRequest& req) {
   try {
     job.model_path = resolve_model(req.model);
     run_cfg_ = c;
-    const ModelChoice models = choose_models(run_cfg_, plant_, job.model_path.string());
+    const ModelChoice models = choose_models(run_cfg_, plant_, job.model_path.string(), req.force);
     job.dir = new_run_dir(runs_dir_, mpc::to_string(req.scheme));
     run_ = std::make_unique<SchemeRun>(
         run_cfg_, plant_, rig_, models, job.dir,

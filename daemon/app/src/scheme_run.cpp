@@ -33,9 +33,9 @@ std::string model_checksum(const std::string& path) {
 }  // namespace
 
 ModelChoice choose_models(const config::Config& cfg, const hal::BeamModel& plant,
-                          const std::string& model_path) {
+                          const std::string& model_path, bool force) {
   ModelChoice c;
-  c.models = step_models_for(cfg, plant, model_path);
+  c.models = step_models_for(cfg, plant, model_path, force);
   c.path = model_path;
   if (!model_path.empty()) c.checksum = model_checksum(model_path);
   return c;

@@ -421,7 +421,7 @@ TEST(Server, IdentifyWritesAModelIntoTheStateDirectoryAndRunUsesTheLatest) {
   EXPECT_EQ(str_at(after, "last_run.report.identify.model_path"), model);
   const config::Config cfg = sim_config();
   const hal::BeamModel plant(cfg.plant);
-  EXPECT_NO_THROW((void)step_models_for(cfg, plant, model));
+  EXPECT_NO_THROW((void)step_models_for(cfg, plant, model, false));
 
   // `latest` is that model; the run's answer and its run.json say so.
   const JsonValue run =

@@ -28,6 +28,7 @@ struct SimulateOptions {
   std::string out_dir;         ///< telemetry CSV and figures per scheme; empty = none
   bool plots = true;           ///< run tools/plot_simulation.py when out_dir is set
   std::string model_path;      ///< identified model file (step_models_for); empty = exact models
+  bool force = false;          ///< use a model file whose provenance differs in meaning
 };
 [[nodiscard]] int cmd_simulate(const config::Config& cfg, const SimulateOptions& opt);
 
@@ -74,6 +75,7 @@ struct AnalyzeOptions {
   std::string scheme = "MP";  ///< NC, MC, PC, MP or MIMO
   bool json = false;          ///< the JSON of docs/outputs.md instead of text
   std::string model_path;     ///< controllers on this model file's step models; empty = exact
+  bool force = false;         ///< use a model file whose provenance differs in meaning
 };
 [[nodiscard]] int cmd_analyze(const config::Config& cfg, const AnalyzeOptions& opt);
 
@@ -94,7 +96,9 @@ struct RunCommandOptions {
   /// The run directory; empty: ./flexctl-runs/<UTC time>-<scheme>/ (the service: its own).
   std::string out_dir;
   bool overwrite = false;  ///< accept a non-empty --out, replacing the run files in it
-  bool force = false;      ///< arm even if the predicted closed loop is unstable
+  /// Arm even if the predicted closed loop is unstable or unknown, or the model file's
+  /// provenance differs in meaning.
+  bool force = false;
   std::string model_path;  ///< model file (step_models_for); `latest` and names: the service's
   std::string socket;      ///< --socket; empty: $FLEXCTL_SOCKET, else run locally
   ConfigSource config;

@@ -33,16 +33,17 @@ struct ModelChoice {
   std::string checksum;  ///< its checksum, empty for the exact models
 };
 
-/// The models of `model_path` for `cfg` (step_models_for: checked whole), or the exact models
-/// of `plant` when empty. @throws std::invalid_argument as step_models_for does.
+/// The models of `model_path` for `cfg` (step_models_for: checked whole, its provenance
+/// overridden by `force`), or the exact models of `plant` when empty.
+/// @throws std::invalid_argument as step_models_for does.
 [[nodiscard]] ModelChoice choose_models(const config::Config& cfg, const hal::BeamModel& plant,
-                                        const std::string& model_path);
+                                        const std::string& model_path, bool force);
 
 /// How a scheme run is run.
 struct SchemeRunSpec {
   mpc::SchemeKind scheme = mpc::SchemeKind::kMP;
   double duration_s = 0.0;  ///< [s]; 0 = until stopped
-  bool force = false;       ///< arm a tuning the analysis predicts unstable
+  bool force = false;       ///< arm a tuning the analysis predicts unstable or unknown
   runtime::LoopMode mode = runtime::LoopMode::kRealTime;
   std::string command = "run";  ///< run.json's `command` ("run", "serve run")
   bool handle_signals = true;   ///< RunOptions::handle_signals
