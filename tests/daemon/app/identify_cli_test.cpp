@@ -171,47 +171,47 @@ TEST_F(IdentifyCli, RunRefusesAMissingModelFileBeforeTouchingTheDaq) {
 TEST_F(IdentifyCli, APvdfModelOnTheStrainGaugeRigIsRefusedUnlessForced) {
   const fs::path pvdf = dir_ / "pvdf.yaml";
   const Result id = flexctl("identify --preset paper-simulation --out " + pvdf.string());
-  ASSERT_EQ(id.code, 0) << id.output;
+  ASSERT_EQ(id.code, 0) << id.out;
   const std::string named = "plant.vibration_sensor (model pvdf, configuration strain_gauge)";
   for (const std::string cmd :
        {"run --scheme MP --duration 0.2", "simulate --scheme MP --duration 1", "analyze"}) {
     const Result r = flexctl(cmd + " --model " + pvdf.string());
-    EXPECT_EQ(r.code, 2) << cmd << "\n" << r.output;
-    EXPECT_TRUE(contains(r.output, named)) << cmd << "\n" << r.output;
-    EXPECT_TRUE(contains(r.output, "--force")) << cmd << "\n" << r.output;
+    EXPECT_EQ(r.code, 2) << cmd << "\n" << r.out;
+    EXPECT_TRUE(contains(r.out, named)) << cmd << "\n" << r.out;
+    EXPECT_TRUE(contains(r.out, "--force")) << cmd << "\n" << r.out;
   }
   // Forced, the run arms (the warning names the same setting); 0.2 s is too short to diverge.
   const Result forced = flexctl("run --scheme MP --duration 0.2 --force --model " + pvdf.string());
-  EXPECT_EQ(forced.code, 0) << forced.output;
-  EXPECT_TRUE(contains(forced.output, named)) << forced.output;
+  EXPECT_EQ(forced.code, 0) << forced.out;
+  EXPECT_TRUE(contains(forced.out, named)) << forced.out;
   // paper-simulation's amplifiers are 1 V/V: named too.
-  EXPECT_TRUE(contains(forced.output, "amplifiers.pzt.gain_v_per_v (model 1, configuration 20)"))
-      << forced.output;
-  EXPECT_TRUE(contains(forced.output, "used because of --force")) << forced.output;
+  EXPECT_TRUE(contains(forced.out, "amplifiers.pzt.gain_v_per_v (model 1, configuration 20)"))
+      << forced.out;
+  EXPECT_TRUE(contains(forced.out, "used because of --force")) << forced.out;
 }
 
 TEST_F(IdentifyCli, AModelTakenWithOtherAmplifierGainsIsRefusedNamingThem) {
   const fs::path other = dir_ / "other_gain.yaml";
   const Result id = flexctl("identify --set amplifiers.pzt.gain_v_per_v=15 --out " + other.string());
-  ASSERT_EQ(id.code, 0) << id.output;
+  ASSERT_EQ(id.code, 0) << id.out;
   const Result r = simulate_with(other);
-  EXPECT_EQ(r.code, 2) << r.output;
-  EXPECT_TRUE(contains(r.output, "amplifiers.pzt.gain_v_per_v (model 15, configuration 20)"))
-      << r.output;
+  EXPECT_EQ(r.code, 2) << r.out;
+  EXPECT_TRUE(contains(r.out, "amplifiers.pzt.gain_v_per_v (model 15, configuration 20)"))
+      << r.out;
   const Result forced = simulate_with(other, "--force");
-  EXPECT_EQ(forced.code, 0) << forced.output;
-  EXPECT_TRUE(contains(forced.output, "amplifiers.pzt.gain_v_per_v (model 15, configuration 20)"))
-      << forced.output;
-  EXPECT_TRUE(contains(forced.output, "used because of --force")) << forced.output;
+  EXPECT_EQ(forced.code, 0) << forced.out;
+  EXPECT_TRUE(contains(forced.out, "amplifiers.pzt.gain_v_per_v (model 15, configuration 20)"))
+      << forced.out;
+  EXPECT_TRUE(contains(forced.out, "used because of --force")) << forced.out;
 }
 
 TEST_F(IdentifyCli, AnotherRigNameOnlyWarns) {
-  ASSERT_EQ(identify_.code, 0) << identify_.output;
+  ASSERT_EQ(identify_.code, 0) << identify_.out;
   const Result r = simulate_with(model(), "--set rig_name=bench-2");
-  EXPECT_EQ(r.code, 0) << r.output;
-  EXPECT_TRUE(contains(r.output, "rig_name (model \"lab-rig\", configuration \"bench-2\")"))
-      << r.output;
-  EXPECT_TRUE(contains(r.output, "do not change its meaning")) << r.output;
+  EXPECT_EQ(r.code, 0) << r.out;
+  EXPECT_TRUE(contains(r.out, "rig_name (model \"lab-rig\", configuration \"bench-2\")"))
+      << r.out;
+  EXPECT_TRUE(contains(r.out, "do not change its meaning")) << r.out;
 }
 
 TEST_F(IdentifyCli, TravelLimitAbortsWithZeroOutputsAndExitCode3) {
