@@ -24,6 +24,8 @@ using detail::Source;
 using detail::YamlNode;
 
 constexpr std::string_view kDefaultPreset = "lab-rig";
+/// Names a configuration text given without a file name in messages.
+constexpr std::string_view kUnnamedText = "config text";
 
 /// Reads a whole configuration file: missing, not a regular file, unreadable or larger than
 /// kMaxTextBytes is an error.
@@ -64,18 +66,17 @@ std::string read_config_file(const std::string& path) {
   return text;
 }
 
-}  // namespace
-
-Config load(const LoadRequest& request) {
+/// The layers of `request` on top of each other; `file_text` is the configuration file's text
+/// (named `request.config_file`), absent when there is no file.
+Config load_layers(const LoadRequest& request, std::optional<std::string_view> file_text) {
   std::optional<YamlNode> file_root;
-  const Source file_source{request.config_file, true};
+  const Source file_source{
+      request.config_file.empty() ? std::string(kUnnamedText) : request.config_file, true};
   std::string file_preset;
-  if (!request.config_file.empty()) {
-    const std::string text = read_config_file(request.config_file);
-    file_root = detail::parse_document(text, file_source);
+  if (file_text) {
+    file_root = detail::parse_document(*file_text, file_source);
     file_preset = detail::preset_named_in(*file_root, file_source);
   }
-
   std::string preset_name(kDefaultPreset);
   if (!request.preset.empty()) {
     if (detail::find_preset(request.preset) == nullptr) {
@@ -103,6 +104,18 @@ Config load(const LoadRequest& request) {
 
   detail::validate(builder.config, builder.origins());
   return builder.config;
+}
+
+}  // namespace
+
+Config load(const LoadRequest& request) {
+  if (request.config_file.empty()) return load_layers(request, std::nullopt);
+  const std::string text = read_config_file(request.config_file);
+  return load_layers(request, text);
+}
+
+Config load_text(const LoadRequest& request, std::string_view config_text) {
+  return load_layers(request, config_text);
 }
 
 }  // namespace flexctl::config

@@ -370,9 +370,8 @@ const char* model_pair_key(int cv, int mv) noexcept {
   return kPairKeys[cv][mv];
 }
 
-void write_model_file(const std::string& path, const mpc::PlantStepModels& models,
-                      const ModelMetadata& metadata) {
-  if (path.empty()) throw ConfigError("model file name is empty");
+std::string format_model_file(const mpc::PlantStepModels& models, const ModelMetadata& metadata,
+                              const std::string& path) {
   if (!std::isfinite(models.ts_s) || models.ts_s <= 0.0) {
     write_error(path, "ts_s (" + format_real(models.ts_s) + " s) must be a finite number > 0");
   }
@@ -471,11 +470,20 @@ void write_model_file(const std::string& path, const mpc::PlantStepModels& model
                           std::to_string(detail::kMaxTextBytes) +
                           " bytes: use a shorter controller.model_length_s");
   }
-  write_atomically(path, t);
+  return t;
+}
+
+void write_model_file(const std::string& path, const mpc::PlantStepModels& models,
+                      const ModelMetadata& metadata) {
+  if (path.empty()) throw ConfigError("model file name is empty");
+  write_atomically(path, format_model_file(models, metadata, path));
 }
 
 ModelFile read_model_file(const std::string& path) {
-  const std::string text = read_text(path);
+  return parse_model_file(read_text(path), path);
+}
+
+ModelFile parse_model_file(std::string_view text, const std::string& path) {
   const Source source{path, true};
   const YamlNode root = detail::parse_document(text, source);
   const Reader rd(source);

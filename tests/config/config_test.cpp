@@ -306,6 +306,31 @@ TEST(ConfigLayering, OddLookingButValidYamlIsNotRefused) {
   EXPECT_TRUE(b.rig_name.starts_with("x\n x\n  x\n"));
 }
 
+TEST(ConfigLayering, LoadTextIsLoadOfTheSameFile) {
+  const ScratchDir dir;
+  const std::string text = "preset: paper-simulation\nplant:\n  modes: 3\n";
+  LoadRequest r = file_request(dir.write("rig.yaml", text));
+  r.overrides = {"motion.setpoint_deg=30"};
+  EXPECT_THAT(detail::differences(load_text(r, text), load(r)), IsEmpty());
+  // Refused with the message of the file, which names the file and the line.
+  const std::string bad = "plant:\n  modes: 99\n";
+  const LoadRequest bad_file = file_request(dir.write("bad.yaml", bad));
+  const std::string from_file = test::load_error(bad_file);
+  EXPECT_THAT(from_file, HasSubstr("bad.yaml:2"));
+  try {
+    (void)load_text(bad_file, bad);
+    ADD_FAILURE() << "accepted";
+  } catch (const ConfigError& e) {
+    EXPECT_EQ(e.what(), from_file);
+  }
+  try {
+    (void)load_text(LoadRequest{}, bad);
+    ADD_FAILURE() << "accepted";
+  } catch (const ConfigError& e) {
+    EXPECT_THAT(e.what(), HasSubstr("(config text:2)"));
+  }
+}
+
 TEST(ConfigLayering, SetComesAfterTheFileAndAppliesInOrder) {
   const ScratchDir dir;
   LoadRequest r =

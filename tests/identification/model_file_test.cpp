@@ -142,6 +142,24 @@ TEST_F(ModelFileTest, RoundTripIsExact) {
   EXPECT_FALSE(fs::exists(path_ + ".tmp." + std::to_string(::getpid())));
 }
 
+TEST_F(ModelFileTest, TextEntryPointsAgreeWithTheFileOnes) {
+  // The writer's text is the file's bytes, and the reader of a text is the reader of the file.
+  EXPECT_EQ(format_model_file(sample_models(), sample_metadata(), path_), text_);
+  const ModelFile from_file = read_model_file(path_);
+  const ModelFile from_text = parse_model_file(text_, "named.yaml");
+  EXPECT_EQ(from_text.path, "named.yaml");
+  EXPECT_EQ(format_model_file(from_text.models, from_text.metadata, path_),
+            format_model_file(from_file.models, from_file.metadata, path_));
+  const std::string damaged = replaced("end: true", "end: false");
+  const std::string file_error = error_for(damaged);
+  try {
+    (void)parse_model_file(damaged, (dir_ / "damaged.yaml").string());
+    ADD_FAILURE() << "a damaged text was accepted";
+  } catch (const ConfigError& e) {
+    EXPECT_EQ(e.what(), file_error);
+  }
+}
+
 TEST_F(ModelFileTest, EmptyDateIsFilledInAndMetadataMayBeEdited) {
   ModelMetadata md = sample_metadata();
   md.date.clear();

@@ -8,6 +8,7 @@
 #include <cstdint>
 #include <stdexcept>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "flexctl/hal/plant_params.hpp"
@@ -96,6 +97,11 @@ struct LoadRequest {
 
 /// Loads, merges and validates. @throws ConfigError. @note Not real-time safe.
 [[nodiscard]] Config load(const LoadRequest& request);
+
+/// `load` with the configuration file's text given instead of read: `config_text` takes the
+/// place of the file, with the same checks and messages, and `request.config_file` only names it
+/// in them (empty: "config text"). @throws ConfigError. @note Not real-time safe.
+[[nodiscard]] Config load_text(const LoadRequest& request, std::string_view config_text);
 
 /// The configuration as YAML that `load` reads back to an equal Config. @note Not real-time safe.
 [[nodiscard]] std::string to_yaml(const Config& config);

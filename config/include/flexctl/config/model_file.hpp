@@ -34,6 +34,7 @@
 #include <array>
 #include <cstdint>
 #include <string>
+#include <string_view>
 
 #include "flexctl/config/config.hpp"
 #include "flexctl/mpc/step_model.hpp"
@@ -77,10 +78,20 @@ struct ModelFile {
 void write_model_file(const std::string& path, const mpc::PlantStepModels& models,
                       const ModelMetadata& metadata);
 
+/// The text write_model_file writes, with the same checks; `path` names the file in messages.
+/// @throws ConfigError as write_model_file, before any I/O. @note Not real-time safe.
+[[nodiscard]] std::string format_model_file(const mpc::PlantStepModels& models,
+                                            const ModelMetadata& metadata, const std::string& path);
+
 /// Reads and validates a model file (see the file comment for what is refused).
 /// @throws ConfigError whose message names the file and the key or line. @note Not real-time
 /// safe.
 [[nodiscard]] ModelFile read_model_file(const std::string& path);
+
+/// read_model_file on a file's text: `text` is validated as the file `path` would be, and `path`
+/// only names it in messages and in ModelFile::path.
+/// @throws ConfigError as read_model_file. @note Not real-time safe.
+[[nodiscard]] ModelFile parse_model_file(std::string_view text, const std::string& path);
 
 /// Refuses a model identified at another sample time than the loop's `period_s` [s] (step
 /// coefficients are per sample: at another Ts they describe another plant).
