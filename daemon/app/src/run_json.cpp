@@ -24,6 +24,7 @@ void write_loop_json(JsonWriter& w, const runtime::LoopStats& s) {
   w.key("fault").value(to_string(s.fault));
   w.key("sched_fifo").value(s.rt.sched_fifo);
   w.key("memory_locked").value(s.rt.memory_locked);
+  w.key("helpers_off_cpu").value(s.rt.helpers_off_cpu);
   w.end_object();
 }
 

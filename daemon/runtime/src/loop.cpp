@@ -153,6 +153,7 @@ void RtLoop::start() {
       thread_ = t.handle;
       rt_report_ = std::move(t.report);
       dma_latency_ = std::move(t.dma_latency);
+      cpu_exclusion_ = std::move(t.cpu_exclusion);
       for (const std::string& w : rt_report_.warnings) {
         spdlog::warn("realtime: best_effort: {}", w);
       }
@@ -309,6 +310,7 @@ LoopExit RtLoop::wait() noexcept {
   pthread_join(thread_, nullptr);
   joined_ = true;
   dma_latency_.release();
+  cpu_exclusion_.release();
   try {
     if (telemetry_) telemetry_->close();
   } catch (const std::exception& e) {

@@ -1,6 +1,7 @@
 #include "flexctl/runtime/rt.hpp"
 
 #include <alloca.h>
+#include <dirent.h>
 #include <fcntl.h>
 #include <linux/capability.h>
 #include <malloc.h>
@@ -11,6 +12,7 @@
 
 #include <algorithm>
 #include <cerrno>
+#include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <ctime>
@@ -42,7 +44,121 @@ std::size_t page_size() noexcept {
   return p > 0 ? static_cast<std::size_t>(p) : 4096u;
 }
 
+/// Calls `f(tid)` for every thread of the process (/proc/self/task), without allocating.
+template <class F>
+void for_each_thread(F&& f) noexcept {
+  DIR* d = ::opendir("/proc/self/task");
+  if (d == nullptr) return;
+  while (const dirent* e = ::readdir(d)) {
+    char* end = nullptr;
+    const long tid = std::strtol(e->d_name, &end, 10);
+    if (end != e->d_name && *end == '\0' && tid > 0) f(static_cast<pid_t>(tid));
+  }
+  ::closedir(d);
+}
+
+/// "flexctl-telem (1234)": the thread's name from /proc and its id, for messages.
+std::string thread_label(pid_t tid) {
+  std::string name;
+  const std::string path = "/proc/self/task/" + std::to_string(tid) + "/comm";
+  if (std::FILE* f = std::fopen(path.c_str(), "r")) {
+    char buf[32] = {};
+    if (std::fgets(buf, sizeof buf, f) != nullptr) name = buf;
+    std::fclose(f);
+  }
+  while (!name.empty() && name.back() == '\n') name.pop_back();
+  return (name.empty() ? std::string("thread") : name) + " (" + std::to_string(tid) + ")";
+}
+
+/// The calling thread may run on a CPU other than `cpu`.
+bool another_cpu_allowed(int cpu) noexcept {
+  cpu_set_t own;
+  if (sched_getaffinity(0, sizeof own, &own) != 0) return true;
+  CPU_CLR(static_cast<std::size_t>(cpu), &own);
+  return CPU_COUNT(&own) > 0;
+}
+
 }  // namespace
+
+bool cpu_available(int cpu) noexcept {
+  if (cpu < 0 || cpu >= CPU_SETSIZE) return false;
+  const auto c = static_cast<std::size_t>(cpu);
+  cpu_set_t own;
+  if (sched_getaffinity(0, sizeof own, &own) != 0) return false;
+  if (CPU_ISSET(c, &own)) return true;
+  // Not in our affinity, which isolcpus= makes the normal case for the isolated loop CPU: the
+  // kernel still grants it to whoever asks, and asking is the only sure test.
+  cpu_set_t one;
+  CPU_ZERO(&one);
+  CPU_SET(c, &one);
+  if (sched_setaffinity(0, sizeof one, &one) != 0) return false;
+  (void)sched_setaffinity(0, sizeof own, &own);
+  return true;
+}
+
+CpuExclusion::~CpuExclusion() { release(); }
+
+CpuExclusion::CpuExclusion(CpuExclusion&& other) noexcept
+    : cpu_(std::exchange(other.cpu_, -1)), give_back_(std::exchange(other.give_back_, false)) {}
+
+CpuExclusion& CpuExclusion::operator=(CpuExclusion&& other) noexcept {
+  if (this != &other) {
+    release();
+    cpu_ = std::exchange(other.cpu_, -1);
+    give_back_ = std::exchange(other.give_back_, false);
+  }
+  return *this;
+}
+
+RtResult CpuExclusion::acquire(int cpu) {
+  release();
+  if (cpu < 0 || cpu >= CPU_SETSIZE) {
+    return {false, "loop.cpu " + std::to_string(cpu) + " is not a CPU number"};
+  }
+  const auto c = static_cast<std::size_t>(cpu);
+  cpu_set_t own;
+  give_back_ = sched_getaffinity(0, sizeof own, &own) == 0 && CPU_ISSET(c, &own);
+  cpu_ = cpu;
+  // A thread created while the list is read inherits its creator's affinity, changed already or
+  // not yet: go over the list again until a pass moves nobody.
+  constexpr int kMaxPasses = 4;
+  for (int pass = 0; pass < kMaxPasses; ++pass) {
+    bool moved = false;
+    for_each_thread([&](pid_t tid) noexcept {
+      cpu_set_t set;
+      if (sched_getaffinity(tid, sizeof set, &set) != 0 || !CPU_ISSET(c, &set)) return;
+      if (CPU_COUNT(&set) == 1) return;  // nowhere else to go; reported below
+      CPU_CLR(c, &set);
+      moved = sched_setaffinity(tid, sizeof set, &set) == 0 || moved;
+    });
+    if (!moved) break;
+  }
+  std::vector<std::string> stuck;
+  for_each_thread([&](pid_t tid) {
+    cpu_set_t set;
+    if (sched_getaffinity(tid, sizeof set, &set) != 0 || !CPU_ISSET(c, &set)) return;
+    stuck.push_back(thread_label(tid) +
+                    (CPU_COUNT(&set) == 1 ? ": allowed on no other CPU" : ": affinity refused"));
+  });
+  if (stuck.empty()) return {};
+  return {false, "threads still share loop.cpu " + std::to_string(cpu) +
+                     " with the loop: " + join(stuck, ", ")};
+}
+
+void CpuExclusion::release() noexcept {
+  if (cpu_ < 0) return;
+  const auto c = static_cast<std::size_t>(cpu_);
+  if (give_back_) {
+    for_each_thread([c](pid_t tid) noexcept {
+      cpu_set_t set;
+      if (sched_getaffinity(tid, sizeof set, &set) != 0 || CPU_ISSET(c, &set)) return;
+      CPU_SET(c, &set);
+      (void)sched_setaffinity(tid, sizeof set, &set);
+    });
+  }
+  cpu_ = -1;
+  give_back_ = false;
+}
 
 std::int64_t now_ns() noexcept {
   timespec ts{};
@@ -236,13 +352,19 @@ RtThread start_rt_thread(const RtThreadConfig& cfg, void* (*entry)(void*), void*
   cpu_set_t cpus;
   CPU_ZERO(&cpus);
   bool pin = false;
+  bool exclude = false;
   if (cfg.cpu >= 0) {
-    cpu_set_t allowed;
-    CPU_ZERO(&allowed);
-    const auto cpu = static_cast<std::size_t>(cfg.cpu);
-    if (sched_getaffinity(0, sizeof allowed, &allowed) == 0 && CPU_ISSET(cpu, &allowed)) {
-      CPU_SET(cpu, &cpus);
+    if (cpu_available(cfg.cpu)) {
+      CPU_SET(static_cast<std::size_t>(cfg.cpu), &cpus);
       pin = true;
+      if (cfg.exclude_others_from_cpu) {
+        exclude = another_cpu_allowed(cfg.cpu);
+        if (!exclude) {
+          problems.push_back("loop.cpu " + std::to_string(cfg.cpu) +
+                             " is the only CPU this process may use, so its other threads "
+                             "(telemetry, the service) share it with the loop; allow another CPU");
+        }
+      }
     } else {
       problems.push_back("loop.cpu " + std::to_string(cfg.cpu) +
                          " is not in the CPU set this process may use");
@@ -251,6 +373,15 @@ RtThread start_rt_thread(const RtThreadConfig& cfg, void* (*entry)(void*), void*
 
   if (enforce && !problems.empty()) {
     throw RtPolicyError("realtime: enforce refuses to start the loop: " + join(problems, "; "));
+  }
+  if (exclude) {
+    if (RtResult r = t.cpu_exclusion.acquire(cfg.cpu); r) {
+      t.report.helpers_off_cpu = true;
+    } else if (enforce) {
+      throw RtPolicyError("realtime: enforce refuses to start the loop: " + r.message);
+    } else {
+      problems.push_back(std::move(r.message));
+    }
   }
 
   const auto create = [&](bool fifo) {

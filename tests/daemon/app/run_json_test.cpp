@@ -22,6 +22,7 @@ TEST(RunJson, LoopObjectCarriesEveryStatisticUnderItsKey) {
   s.fault = runtime::Fault::kNone;
   s.rt.sched_fifo = true;
   s.rt.memory_locked = false;
+  s.rt.helpers_off_cpu = true;
   JsonWriter w;
   w.begin_object();
   write_loop_json(w, s);
@@ -31,7 +32,7 @@ TEST(RunJson, LoopObjectCarriesEveryStatisticUnderItsKey) {
             "\"wake_latency_us\":{\"p50\":12,\"p99\":40,\"max\":55},"
             "\"compute_us\":{\"p50\":3,\"p99\":7,\"max\":9},\"telemetry_dropped\":0,"
             "\"exit\":\"duration_elapsed\",\"fault\":\"none\",\"sched_fifo\":true,"
-            "\"memory_locked\":false}}");
+            "\"memory_locked\":false,\"helpers_off_cpu\":true}}");
 }
 
 TEST(RunJson, PercentilesOfAnEmptyRunAreNull) {

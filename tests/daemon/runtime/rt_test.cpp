@@ -1,5 +1,6 @@
 #include "flexctl/runtime/rt.hpp"
 
+#include <dirent.h>
 #include <gtest/gtest.h>
 #include <linux/capability.h>
 #include <sched.h>
@@ -8,10 +9,15 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <chrono>
 #include <cstdio>
+#include <cstdlib>
+#include <filesystem>
 #include <fstream>
 #include <initializer_list>
 #include <string>
+#include <thread>
+#include <vector>
 
 #include "doubles.hpp"
 #include "flexctl/runtime/loop.hpp"
@@ -125,9 +131,9 @@ TEST(RtPolicyDeathTest, EnforceWithoutMemoryLockRefusesNamingTheLimit) {
               "LimitMEMLOCK=infinity");
 }
 
-// AddressSanitizer replaces mlockall with a no-op that reports success, so the real failure
-// and its message only exist in builds without it.
-#if !defined(__SANITIZE_ADDRESS__)
+// AddressSanitizer and ThreadSanitizer replace mlockall with a no-op that reports success, so
+// the real failure and its message only exist in builds without them.
+#if !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__)
 [[noreturn]] void lock_memory_without_limit_child() {
   if (!drop_memory_lock()) _exit(kChildWrongOutcome);
   const rt::RtResult r = rt::lock_memory();
@@ -281,6 +287,223 @@ TEST(RtThreadTest, BadPriorityAndUnavailableCpu) {
   loop.start();
   EXPECT_EQ(loop.wait(), LoopExit::kDurationElapsed);
   EXPECT_EQ(loop.stats().rt.cpu, -1);
+}
+
+// ---- the loop's CPU is the loop's alone ------------------------------------------------------
+
+/// The CPUs the calling thread may run on.
+std::vector<int> allowed_cpus() {
+  cpu_set_t set;
+  std::vector<int> out;
+  if (sched_getaffinity(0, sizeof set, &set) != 0) return out;
+  for (int c = 0; c < CPU_SETSIZE; ++c) {
+    if (CPU_ISSET(static_cast<std::size_t>(c), &set)) out.push_back(c);
+  }
+  return out;
+}
+
+bool may_run_on(pid_t tid, int cpu) {
+  cpu_set_t set;
+  return sched_getaffinity(tid, sizeof set, &set) == 0 &&
+         CPU_ISSET(static_cast<std::size_t>(cpu), &set);
+}
+
+std::vector<pid_t> process_threads() {
+  std::vector<pid_t> out;
+  if (DIR* d = opendir("/proc/self/task")) {
+    while (const dirent* e = readdir(d)) {
+      if (e->d_name[0] != '.') out.push_back(static_cast<pid_t>(std::atoi(e->d_name)));
+    }
+    closedir(d);
+  }
+  return out;
+}
+
+std::string thread_name(pid_t tid) {
+  std::ifstream in("/proc/self/task/" + std::to_string(tid) + "/comm");
+  std::string name;
+  std::getline(in, name);
+  return name;
+}
+
+/// Narrows the calling thread's affinity for one test and restores it after.
+class AffinityScope {
+ public:
+  explicit AffinityScope(const std::vector<int>& cpus) {
+    sched_getaffinity(0, sizeof saved_, &saved_);
+    cpu_set_t set;
+    CPU_ZERO(&set);
+    for (int c : cpus) CPU_SET(static_cast<std::size_t>(c), &set);
+    ok_ = sched_setaffinity(0, sizeof set, &set) == 0;
+  }
+  ~AffinityScope() { sched_setaffinity(0, sizeof saved_, &saved_); }
+  AffinityScope(const AffinityScope&) = delete;
+  AffinityScope& operator=(const AffinityScope&) = delete;
+  [[nodiscard]] bool ok() const { return ok_; }
+
+ private:
+  cpu_set_t saved_{};
+  bool ok_ = false;
+};
+
+// The CI machine and the lab PC have at least two CPUs: one for the loop, one for the rest.
+constexpr std::size_t kCpusNeeded = 2;
+
+TEST(CpuExclusionTest, TakesTheCpuFromEveryThreadAndGivesItBack) {
+  const std::vector<int> cpus = allowed_cpus();
+  ASSERT_GE(cpus.size(), kCpusNeeded) << "one CPU kept free and one for the threads";
+  const int cpu = cpus.front();
+  std::atomic<pid_t> earlier_tid{0};
+  std::atomic<bool> done{false};
+  std::thread earlier([&] {
+    earlier_tid.store(gettid());
+    while (!done.load()) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  });
+  while (earlier_tid.load() == 0) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  {
+    rt::CpuExclusion exclusion;
+    const rt::RtResult r = exclusion.acquire(cpu);
+    ASSERT_TRUE(r.ok) << r.message;
+    EXPECT_EQ(exclusion.cpu(), cpu);
+    for (const pid_t tid : process_threads()) {
+      EXPECT_FALSE(may_run_on(tid, cpu)) << thread_name(tid) << " (" << tid << ")";
+    }
+    std::atomic<bool> later_off{false};
+    std::thread later([&] { later_off.store(!may_run_on(gettid(), cpu)); });
+    later.join();
+    EXPECT_TRUE(later_off.load()) << "a thread created later inherits the exclusion";
+    rt::CpuExclusion moved = std::move(exclusion);
+    EXPECT_EQ(moved.cpu(), cpu);
+    EXPECT_EQ(exclusion.cpu(), -1);  // NOLINT(bugprone-use-after-move): defined moved-from state
+  }                                  // released by the destructor
+  EXPECT_TRUE(may_run_on(gettid(), cpu));
+  EXPECT_TRUE(may_run_on(earlier_tid.load(), cpu));
+  done.store(true);
+  earlier.join();
+}
+
+/// What the loop thread saw of the others, before its first cycle.
+struct OthersView {
+  int cpu = -1;
+  std::atomic<int> others{0};         // threads besides the loop thread
+  std::atomic<int> others_on_cpu{0};  // ... allowed on the loop's CPU
+  std::atomic<bool> telemetry_seen{false};
+  std::atomic<int> loop_cpus{0};  // CPUs the loop thread may run on
+  std::atomic<bool> loop_on_its_cpu{false};
+};
+
+void observe_others(void* ctx) {
+  auto* v = static_cast<OthersView*>(ctx);
+  const pid_t self = gettid();
+  for (const pid_t tid : process_threads()) {
+    if (tid == self) continue;
+    ++v->others;
+    if (may_run_on(tid, v->cpu)) ++v->others_on_cpu;
+    if (thread_name(tid) == "flexctl-telem") v->telemetry_seen.store(true);
+  }
+  cpu_set_t set;
+  sched_getaffinity(0, sizeof set, &set);
+  v->loop_cpus.store(CPU_COUNT(&set));
+  v->loop_on_its_cpu.store(sched_getcpu() == v->cpu);
+}
+
+std::filesystem::path scratch_dir(const char* name) {
+  const auto dir = std::filesystem::path(::testing::TempDir()) /
+                   ("flexctl_rt_test_" + std::string(name) + "_" + std::to_string(getpid()));
+  std::filesystem::remove_all(dir);
+  return dir;
+}
+
+TEST(RtThreadTest, WithLoopCpuSetEveryOtherThreadStaysOffItUntilTheJoin) {
+  const std::vector<int> cpus = allowed_cpus();
+  ASSERT_GE(cpus.size(), kCpusNeeded) << "one CPU for the loop and one for the rest";
+  ScriptedDaq daq;
+  ProportionalScheme scheme;
+  config::LoopParams p = loop_params(config::RealtimePolicy::kBestEffort, 7);
+  p.cpu = cpus.back();
+  OthersView view;
+  view.cpu = p.cpu;
+  RunOptions o = real_time(0.02);
+  o.hooks.before_cycles = &observe_others;
+  o.hooks.context = &view;
+  const std::filesystem::path dir = scratch_dir("others_off_cpu");
+  {
+    RtLoop loop(daq, scheme, p, {}, {}, dir, o);  // with telemetry: the writer thread exists
+    loop.start();
+    EXPECT_FALSE(may_run_on(gettid(), p.cpu)) << "the calling thread, while the loop runs";
+    EXPECT_EQ(loop.wait(), LoopExit::kDurationElapsed);
+    EXPECT_TRUE(loop.stats().rt.helpers_off_cpu);
+    for (const std::string& w : loop.stats().rt.warnings) {
+      EXPECT_EQ(w.find("loop.cpu"), std::string::npos) << w;
+    }
+  }
+  EXPECT_TRUE(view.telemetry_seen.load());
+  EXPECT_GE(view.others.load(), 2);  // the caller and the telemetry writer at least
+  EXPECT_EQ(view.others_on_cpu.load(), 0);
+  EXPECT_EQ(view.loop_cpus.load(), 1);
+  EXPECT_TRUE(view.loop_on_its_cpu.load());
+  EXPECT_TRUE(may_run_on(gettid(), p.cpu)) << "given back after the join";
+  std::filesystem::remove_all(dir);
+}
+
+TEST(RtThreadTest, ACpuLeftOutOfTheProcessAffinityLikeIsolcpusIsStillUsed) {
+  const std::vector<int> cpus = allowed_cpus();
+  ASSERT_GE(cpus.size(), kCpusNeeded) << "one CPU for the loop and one for the rest";
+  const int cpu = cpus.back();
+  // isolcpus= leaves the isolated CPU out of every process's default affinity.
+  const AffinityScope isolated(std::vector<int>(cpus.begin(), cpus.end() - 1));
+  ASSERT_TRUE(isolated.ok());
+  ScriptedDaq daq;
+  ProportionalScheme scheme;
+  config::LoopParams p = loop_params(config::RealtimePolicy::kBestEffort, 7);
+  p.cpu = cpu;
+  ThreadView view;
+  RunOptions o = real_time(0.02);
+  o.hooks.before_cycles = &observe_thread;
+  o.hooks.context = &view;
+  RtLoop loop(daq, scheme, p, {}, {}, {}, o);
+  loop.start();
+  EXPECT_EQ(loop.wait(), LoopExit::kDurationElapsed);
+  EXPECT_EQ(view.cpu.load(), cpu);
+  EXPECT_EQ(loop.stats().rt.cpu, cpu);
+  EXPECT_TRUE(loop.stats().rt.helpers_off_cpu);
+  for (const std::string& w : loop.stats().rt.warnings) {
+    EXPECT_EQ(w.find("loop.cpu"), std::string::npos) << w;
+  }
+  EXPECT_FALSE(may_run_on(gettid(), cpu)) << "an isolated CPU is not handed out afterwards";
+}
+
+TEST(RtThreadTest, TheOnlyCpuOfTheProcessIsRefusedUnderEnforceAndSharedUnderBestEffort) {
+  const std::vector<int> cpus = allowed_cpus();
+  ASSERT_FALSE(cpus.empty());
+  const AffinityScope only({cpus.front()});
+  ASSERT_TRUE(only.ok());
+  ScriptedDaq daq;
+  ProportionalScheme scheme;
+  config::LoopParams p = loop_params(config::RealtimePolicy::kEnforce, 5);
+  p.cpu = cpus.front();
+  {
+    RtLoop loop(daq, scheme, p, {}, {}, {}, real_time(0.01));
+    try {
+      loop.start();
+      FAIL() << "no exception";
+    } catch (const rt::RtPolicyError& e) {
+      EXPECT_NE(std::string(e.what()).find("loop.cpu " + std::to_string(p.cpu) +
+                                           " is the only CPU this process may use"),
+                std::string::npos)
+          << e.what();
+    }
+  }
+  p.realtime = config::RealtimePolicy::kBestEffort;
+  RtLoop loop(daq, scheme, p, {}, {}, {}, real_time(0.01));
+  loop.start();
+  EXPECT_EQ(loop.wait(), LoopExit::kDurationElapsed);
+  const LoopStats s = loop.stats();
+  EXPECT_EQ(s.rt.cpu, p.cpu);
+  EXPECT_FALSE(s.rt.helpers_off_cpu);
+  bool warned = false;
+  for (const std::string& w : s.rt.warnings) warned |= w.find("the only CPU") != std::string::npos;
+  EXPECT_TRUE(warned);
 }
 
 struct PrefaultResult {

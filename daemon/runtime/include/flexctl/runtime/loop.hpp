@@ -156,7 +156,9 @@ class RtLoop {
   RtLoop& operator=(const RtLoop&) = delete;
 
   /// Real-time mode: memory lock, heap prefault, DMA latency request, SCHED_FIFO thread with
-  /// affinity under `loop.realtime`; stepped mode: a plain thread. Installs the SIGINT/SIGTERM
+  /// affinity under `loop.realtime`, and with `loop.cpu` set every other thread of the process
+  /// (the caller, the telemetry writer, any other) kept off that CPU until wait() has joined the
+  /// loop (rt::CpuExclusion); stepped mode: a plain thread. Installs the SIGINT/SIGTERM
   /// handlers (`RunOptions::handle_signals`).
   /// @throws rt::RtPolicyError under `enforce` (message names the missing capability or limit
   /// with its value; nothing was started, the outputs were never driven), std::logic_error when
@@ -237,6 +239,7 @@ class RtLoop {
   pthread_t thread_{};
   rt::RtReport rt_report_;
   rt::DmaLatencyRequest dma_latency_;
+  rt::CpuExclusion cpu_exclusion_;  // the other threads kept off loop.cpu until the join
   std::string telemetry_error_;
   std::optional<FaultReport> fault_report_;
   std::filesystem::path fault_report_path_;

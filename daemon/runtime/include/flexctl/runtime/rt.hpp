@@ -92,11 +92,47 @@ class DmaLatencyRequest {
   int fd_ = -1;
 };
 
+/// Keeps every other thread of the process off one CPU, the real-time thread's, while held. On a
+/// kernel without PREEMPT_RT a thread inside a system call can hold off the wake-up of a higher
+/// priority thread on its CPU, so the loop's CPU is for the loop alone: `acquire` takes the CPU
+/// out of the affinity of every thread the process has (threads created later inherit their
+/// creator's affinity, so they stay off it too); `release` gives it back to every thread that
+/// lacks it, if the acquiring thread had it (a CPU left out of every affinity by `isolcpus=`
+/// stays out). Movable, not copyable; the destructor releases.
+class CpuExclusion {
+ public:
+  CpuExclusion() = default;
+  ~CpuExclusion();
+  CpuExclusion(CpuExclusion&& other) noexcept;
+  CpuExclusion& operator=(CpuExclusion&& other) noexcept;
+  CpuExclusion(const CpuExclusion&) = delete;
+  CpuExclusion& operator=(const CpuExclusion&) = delete;
+
+  /// Moves every thread of the process off `cpu` (held afterwards, even on failure, so that
+  /// release() undoes what was done). The message names the threads that only `cpu` is
+  /// allowed for (they keep it) or the error. @note Not real-time safe.
+  [[nodiscard]] RtResult acquire(int cpu);
+  /// Gives the CPU back (see the class comment). Idempotent. @note Not real-time safe.
+  void release() noexcept;
+  /// The CPU kept free, -1 when not held.
+  [[nodiscard]] int cpu() const noexcept { return cpu_; }
+
+ private:
+  int cpu_ = -1;
+  bool give_back_ = false;  // the acquiring thread was allowed on the CPU
+};
+
+/// Whether this process may pin a thread to `cpu`: in the calling thread's affinity, or
+/// accepted by the kernel when asked for (a CPU that `isolcpus=` leaves out of every default
+/// affinity can still be asked for). @note Not real-time safe (may migrate the caller briefly).
+[[nodiscard]] bool cpu_available(int cpu) noexcept;
+
 /// What the real-time setup achieved; `warnings` explains every shortfall (best_effort).
 struct RtReport {
   bool sched_fifo = false;        ///< the loop thread runs SCHED_FIFO
   int priority = 0;               ///< its SCHED_FIFO priority (0 when not FIFO)
   int cpu = -1;                   ///< CPU it is pinned to, -1 when not pinned
+  bool helpers_off_cpu = false;   ///< every other thread is kept off `cpu` (CpuExclusion)
   bool memory_locked = false;     ///< mlockall succeeded
   bool dma_latency_held = false;  ///< /dev/cpu_dma_latency is held at 0
   std::vector<std::string> warnings;
@@ -118,6 +154,7 @@ struct RtThreadConfig {
   std::size_t prefault_heap_bytes = 8u << 20;  ///< heap to touch after mlockall [bytes]
   bool lock_memory = true;                     ///< mlockall before the thread starts
   bool hold_dma_latency = true;                ///< hold /dev/cpu_dma_latency at 0
+  bool exclude_others_from_cpu = true;         ///< with `cpu` >= 0: CpuExclusion while it runs
 };
 
 /// A started real-time thread and the resources it holds.
@@ -125,12 +162,14 @@ struct RtThread {
   pthread_t handle{};
   RtReport report;
   DmaLatencyRequest dma_latency;
+  CpuExclusion cpu_exclusion;  ///< release it after joining the thread
 };
 
-/// Locks memory, prefaults the heap, requests zero DMA latency and starts `entry(arg)` on a
-/// thread whose SCHED_FIFO priority and CPU affinity are set in its attributes before it runs
-/// (PTHREAD_EXPLICIT_SCHED). `kEnforce`: any requirement missing (SCHED_FIFO, mlockall, the
-/// latency request, the CPU) throws RtPolicyError naming all of them and nothing is started.
+/// Locks memory, prefaults the heap, requests zero DMA latency, moves the process's other threads
+/// off `cpu` (when set) and starts `entry(arg)` on a thread whose SCHED_FIFO priority and CPU
+/// affinity are set in its attributes before it runs (PTHREAD_EXPLICIT_SCHED). `kEnforce`: any
+/// requirement missing (SCHED_FIFO, mlockall, the latency request, the CPU, another CPU for the
+/// other threads) throws RtPolicyError naming all of them and nothing is started.
 /// `kBestEffort`: each shortfall becomes a warning and the thread runs with what was granted.
 /// @throws std::invalid_argument on a priority outside 1..99 or a cpu beyond the CPU set size,
 /// std::system_error when the thread cannot be created at all. @note Not real-time safe.
