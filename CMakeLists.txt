@@ -4,7 +4,12 @@ project(flexctl VERSION 0.1.0 LANGUAGES C CXX)
 option(FLEXCTL_WITH_COMEDI "Build the Comedi DAQ backend" ON)
 option(FLEXCTL_BUILD_TESTS "Build the test suite" ON)
 option(FLEXCTL_BUILD_BENCHMARKS "Build the flexctl_bench Google Benchmark executable" OFF)
-option(FLEXCTL_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+# Sanitizers of our targets: "address,undefined" (ON means that too), "thread", or OFF. Each
+# wants its own build directory (tools/test --sanitize).
+set(FLEXCTL_SANITIZE OFF CACHE STRING
+  "Sanitizers for the flexctl targets: OFF, address,undefined (or ON), thread")
+# libFuzzer harnesses of tests/fuzz (clang only, its own build directory; tools/fuzz).
+option(FLEXCTL_FUZZ "Build the libFuzzer harnesses (clang, with ASan and UBSan)" OFF)
 option(FLEXCTL_STRICT "Treat warnings as errors" OFF)
 
 set(CMAKE_CXX_STANDARD 20)
@@ -61,10 +66,40 @@ add_library(flexctl_warnings INTERFACE)
 target_compile_options(flexctl_warnings INTERFACE
   -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wsign-conversion -Wnon-virtual-dtor
   $<$<BOOL:${FLEXCTL_STRICT}>:-Werror>)
-if(FLEXCTL_SANITIZE)
-  target_compile_options(flexctl_warnings INTERFACE -fsanitize=address,undefined -fno-omit-frame-pointer
-    -fno-sanitize-recover=undefined)
-  target_link_options(flexctl_warnings INTERFACE -fsanitize=address,undefined)
+# The sanitizers chosen: "address,undefined", "thread" or empty.
+set(FLEXCTL_SANITIZERS "")
+if(FLEXCTL_SANITIZE MATCHES "^(ON|on|TRUE|true|1|address,undefined|undefined,address)$")
+  set(FLEXCTL_SANITIZERS "address,undefined")
+elseif(FLEXCTL_SANITIZE STREQUAL "thread")
+  set(FLEXCTL_SANITIZERS "thread")
+elseif(FLEXCTL_SANITIZE)
+  message(FATAL_ERROR "FLEXCTL_SANITIZE=${FLEXCTL_SANITIZE}: use address,undefined or thread "
+    "(ThreadSanitizer cannot be combined with AddressSanitizer)")
+endif()
+if(FLEXCTL_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "FLEXCTL_FUZZ needs clang for libFuzzer: "
+      "-DCMAKE_C_COMPILER=clang-14 -DCMAKE_CXX_COMPILER=clang++-14")
+  endif()
+  if(FLEXCTL_SANITIZERS)
+    message(FATAL_ERROR "FLEXCTL_FUZZ builds with address,undefined already; "
+      "leave FLEXCTL_SANITIZE OFF")
+  endif()
+  set(FLEXCTL_SANITIZERS "address,undefined")
+endif()
+if(FLEXCTL_SANITIZERS)
+  set(flexctl_sanitize_compile -fsanitize=${FLEXCTL_SANITIZERS} -fno-omit-frame-pointer)
+  if(FLEXCTL_SANITIZERS MATCHES "undefined")
+    # UBSan reports and carries on unless recovery is off: a report must fail the test.
+    list(APPEND flexctl_sanitize_compile -fno-sanitize-recover=undefined)
+  endif()
+  if(FLEXCTL_FUZZ)
+    # Coverage instrumentation for libFuzzer; its runtime and main go into the fuzz_*
+    # executables only (tests/fuzz).
+    list(APPEND flexctl_sanitize_compile -fsanitize=fuzzer-no-link)
+  endif()
+  target_compile_options(flexctl_warnings INTERFACE ${flexctl_sanitize_compile})
+  target_link_options(flexctl_warnings INTERFACE -fsanitize=${FLEXCTL_SANITIZERS})
 endif()
 
 # The git revision goes into telemetry headers and model files.
@@ -84,7 +119,7 @@ add_subdirectory(daemon)
 add_subdirectory(systemd)
 
 
-if(FLEXCTL_BUILD_TESTS OR FLEXCTL_BUILD_BENCHMARKS)
+if(FLEXCTL_BUILD_TESTS OR FLEXCTL_BUILD_BENCHMARKS OR FLEXCTL_FUZZ)
   enable_testing()
   add_subdirectory(tests)
 endif()

@@ -1,3 +1,9 @@
+# The fuzz build (FLEXCTL_FUZZ) holds the libFuzzer harnesses only.
+if(FLEXCTL_FUZZ)
+  add_subdirectory(fuzz)
+  return()
+endif()
+
 find_package(GTest REQUIRED)
 include(GoogleTest)
 
@@ -15,7 +21,7 @@ function(flexctl_add_test name)
 endfunction()
 
 # Every directory below holds the tests of one module (tests mirror the tree).
-foreach(dir config hal mpc identification daemon comedi integration systemd)
+foreach(dir config hal mpc identification daemon comedi integration systemd fuzz)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/CMakeLists.txt AND FLEXCTL_BUILD_TESTS)
     add_subdirectory(${dir})
   endif()

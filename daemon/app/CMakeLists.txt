@@ -46,7 +46,7 @@ add_executable(flexctl src/main.cpp)
 # build/daemon/flexctl, where the scripts and the README have always found it.
 set_target_properties(flexctl PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/daemon)
 target_link_libraries(flexctl PRIVATE flexctl::app CLI11::CLI11 flexctl_warnings)
-if(FLEXCTL_STATIC_DEPS AND NOT FLEXCTL_SANITIZE)
+if(FLEXCTL_STATIC_DEPS AND NOT FLEXCTL_SANITIZERS)
   target_link_options(flexctl PRIVATE -static-libstdc++ -static-libgcc)
 endif()
 install(TARGETS flexctl RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

@@ -27,19 +27,22 @@ target_link_libraries(fakecomedi PRIVATE flexctl::hal ${CMAKE_DL_LIBS} flexctl_w
 # program's own copies.
 target_link_options(fakecomedi PRIVATE -Wl,--exclude-libs,ALL)
 
-# What to put in LD_PRELOAD to run a program against the fake. Under FLEXCTL_SANITIZE the fake
+# What to put in LD_PRELOAD to run a program against the fake. Under the sanitizers the fake
 # is instrumented, so the sanitizer runtimes must come first (notes/comedi-abi.md pitfall 12).
 # Tests in other directories (the flexctl end-to-end runs) can use
 #   LD_PRELOAD=$<TARGET_PROPERTY:fakecomedi,FAKECOMEDI_RUNTIME_PRELOAD>$<TARGET_FILE:fakecomedi>
 # (a target property, so the order in which directories are configured does not matter).
 set(fakecomedi_runtimes "")
-if(FLEXCTL_SANITIZE)
-  execute_process(COMMAND ${CMAKE_CXX_COMPILER} -print-file-name=libasan.so
-    OUTPUT_VARIABLE asan_runtime OUTPUT_STRIP_TRAILING_WHITESPACE)
-  execute_process(COMMAND ${CMAKE_CXX_COMPILER} -print-file-name=libubsan.so
-    OUTPUT_VARIABLE ubsan_runtime OUTPUT_STRIP_TRAILING_WHITESPACE)
-  set(fakecomedi_runtimes "${asan_runtime}:${ubsan_runtime}:")
+if(FLEXCTL_SANITIZERS STREQUAL "thread")
+  set(fakecomedi_runtime_names libtsan.so)
+elseif(FLEXCTL_SANITIZERS)
+  set(fakecomedi_runtime_names libasan.so libubsan.so)
 endif()
+foreach(runtime_name ${fakecomedi_runtime_names})
+  execute_process(COMMAND ${CMAKE_CXX_COMPILER} -print-file-name=${runtime_name}
+    OUTPUT_VARIABLE runtime OUTPUT_STRIP_TRAILING_WHITESPACE)
+  string(APPEND fakecomedi_runtimes "${runtime}:")
+endforeach()
 set_target_properties(fakecomedi PROPERTIES FAKECOMEDI_RUNTIME_PRELOAD "${fakecomedi_runtimes}")
 set(FAKECOMEDI_PRELOAD "${fakecomedi_runtimes}$<TARGET_FILE:fakecomedi>")
 

@@ -18,17 +18,18 @@ inline void note_allocation() noexcept {
 
 }  // namespace
 
-#if defined(__SANITIZE_ADDRESS__)
-#define FLEXCTL_ALLOC_COUNTER_ASAN 1
+// ASan and TSan bring their own allocator, which a malloc of ours would fight.
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+#define FLEXCTL_ALLOC_COUNTER_SANITIZER 1
 #elif defined(__has_feature)
-#if __has_feature(address_sanitizer)
-#define FLEXCTL_ALLOC_COUNTER_ASAN 1
+#if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer)
+#define FLEXCTL_ALLOC_COUNTER_SANITIZER 1
 #endif
 #endif
 
-#if defined(FLEXCTL_ALLOC_COUNTER_ASAN)
+#if defined(FLEXCTL_ALLOC_COUNTER_SANITIZER)
 // Declared here: GCC does not ship <sanitizer/allocator_interface.h>; the symbol is in the
-// ASan runtime of both GCC and Clang.
+// ASan and TSan runtimes of both GCC and Clang.
 extern "C" int __sanitizer_install_malloc_and_free_hooks(void (*malloc_hook)(const volatile void*,
                                                                              std::size_t),
                                                          void (*free_hook)(const volatile void*));

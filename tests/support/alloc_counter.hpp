@@ -6,8 +6,9 @@
 /// Link `tests/support/alloc_counter.cpp` into the test executable. It replaces `malloc`,
 /// `calloc`, `realloc`, `aligned_alloc`, `posix_memalign` and `memalign` with wrappers that
 /// forward to glibc's `__libc_*` entry points, so every allocation is seen: C++ `operator new`
-/// (libstdc++ calls malloc), Eigen, the C library. Under AddressSanitizer the replacement would
-/// fight ASan's allocator, so the sanitizer's malloc hook is used instead.
+/// (libstdc++ calls malloc), Eigen, the C library. Under AddressSanitizer or ThreadSanitizer the
+/// replacement would fight the sanitizer's allocator, so the sanitizer's malloc hook is used
+/// instead.
 ///
 /// Counting is per thread: only allocations made by the thread that armed the counter count,
 /// so writer or logger threads of the code under test do not spoil a real-time-thread check.
