@@ -1,0 +1,3 @@
+# expect: YAML anchors and aliases are not accepted in a flexctl config (it needs none, and expanding them is how alias bombs exhaust memory); write the values out ({file}:3)
+plant:
+  modes: *n

@@ -1,0 +1,3 @@
+# expect: malformed YAML: 
+plant:
+	modes: 4

@@ -1,0 +1,3 @@
+# expect: unknown key contoller, did you mean controller? ({file}:2)
+contoller:
+  scheme: MP

@@ -1,0 +1,4 @@
+# expect: controller.constraints.enabled (yes) must be true or false ({file}:4)
+controller:
+  constraints:
+    enabled: yes
