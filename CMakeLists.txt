@@ -118,6 +118,11 @@ add_subdirectory(config)
 add_subdirectory(daemon)
 add_subdirectory(systemd)
 
+# The documentation, with the figures the README shows, as /usr/share/doc/flexctl in the package.
+install(FILES README.md DESTINATION ${CMAKE_INSTALL_DOCDIR})
+install(DIRECTORY docs/ DESTINATION ${CMAKE_INSTALL_DOCDIR}/docs)
+add_subdirectory(packaging)
+
 
 if(FLEXCTL_BUILD_TESTS OR FLEXCTL_BUILD_BENCHMARKS OR FLEXCTL_FUZZ)
   enable_testing()

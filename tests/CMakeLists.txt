@@ -21,7 +21,7 @@ function(flexctl_add_test name)
 endfunction()
 
 # Every directory below holds the tests of one module (tests mirror the tree).
-foreach(dir config hal mpc identification daemon comedi integration systemd fuzz)
+foreach(dir config hal mpc identification daemon comedi integration systemd fuzz packaging)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/CMakeLists.txt AND FLEXCTL_BUILD_TESTS)
     add_subdirectory(${dir})
   endif()

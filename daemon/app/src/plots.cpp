@@ -15,6 +15,10 @@ namespace flexctl::app {
 std::string find_tool(const std::string& name) {
   std::vector<std::filesystem::path> dirs;
   if (const char* env = std::getenv("FLEXCTL_TOOLS_DIR")) dirs.emplace_back(env);
+  // Beside the binary first: the package installs into /usr whatever prefix the build had.
+  std::error_code exe_ec;
+  const std::filesystem::path exe = std::filesystem::read_symlink("/proc/self/exe", exe_ec);
+  if (!exe_ec) dirs.push_back(exe.parent_path().parent_path() / "share" / "flexctl" / "tools");
   dirs.emplace_back(FLEXCTL_INSTALLED_TOOLS_DIR);
   dirs.emplace_back(FLEXCTL_SOURCE_TOOLS_DIR);
   for (const auto& d : dirs) {
