@@ -66,4 +66,22 @@ template <class Refusal, class Parse>
   }
 }
 
+/// The round trip of an accepted input: `written`, what the writer made of it, must be accepted
+/// by `read` again, and `write` of that must give `written` back. A failure is a bug, told as
+/// `what` ("to_yaml of a loaded configuration") and what went wrong.
+template <class Refusal, class Read, class Write>
+void expect_round_trip(const std::string& written, Read&& read, Write&& write,
+                       std::string_view what) {
+  const auto again = [&] {
+    try {
+      return read(written);
+    } catch (const Refusal& e) {
+      fuzz_bug(std::string(what) + " is refused when read back", e.what());
+    }
+  }();
+  if (write(again) != written) {
+    fuzz_bug(std::string(what) + " reads back to something else", written);
+  }
+}
+
 }  // namespace flexctl::fuzz

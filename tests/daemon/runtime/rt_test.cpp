@@ -1,6 +1,7 @@
 #include "flexctl/runtime/rt.hpp"
 
 #include <dirent.h>
+#include <gmock/gmock.h>
 #include <gtest/gtest.h>
 #include <linux/capability.h>
 #include <sched.h>
@@ -27,6 +28,7 @@ namespace {
 
 using test::ProportionalScheme;
 using test::ScriptedDaq;
+using ::testing::HasSubstr;
 
 // Exit codes of the forked children (death tests): what they report back.
 constexpr int kChildRefused = 42;
@@ -229,19 +231,24 @@ void observe_thread(void* ctx) {
   v->cpu.store(sched_getcpu());
 }
 
-TEST(RtThreadTest, LoopThreadHasItsPolicyAndAffinityFromTheFirstInstruction) {
+/// Runs a 20 ms best-effort loop at priority 7 pinned to `cpu`, `view` filled in by its thread.
+LoopStats run_pinned(int cpu, ThreadView& view) {
   ScriptedDaq daq;
   ProportionalScheme scheme;
   config::LoopParams p = loop_params(config::RealtimePolicy::kBestEffort, 7);
-  p.cpu = 0;
-  ThreadView view;
+  p.cpu = cpu;
   RunOptions o = real_time(0.02);
   o.hooks.before_cycles = &observe_thread;
   o.hooks.context = &view;
   RtLoop loop(daq, scheme, p, {}, {}, {}, o);
   loop.start();
   EXPECT_EQ(loop.wait(), LoopExit::kDurationElapsed);
-  const LoopStats s = loop.stats();
+  return loop.stats();
+}
+
+TEST(RtThreadTest, LoopThreadHasItsPolicyAndAffinityFromTheFirstInstruction) {
+  ThreadView view;
+  const LoopStats s = run_pinned(0, view);
   EXPECT_EQ(view.cpu.load(), 0);  // pinned by the attributes, before the thread ran
   EXPECT_EQ(s.rt.cpu, 0);
   if (rt::fifo_denial(7, rt::probe_limits()).empty()) {
@@ -253,6 +260,19 @@ TEST(RtThreadTest, LoopThreadHasItsPolicyAndAffinityFromTheFirstInstruction) {
     EXPECT_FALSE(s.rt.sched_fifo);
     EXPECT_FALSE(s.rt.warnings.empty());
   }
+}
+
+/// The RtPolicyError message of starting a 10 ms loop with `p` (an enforce policy), or a note
+/// that it started.
+std::string enforce_refusal(ScriptedDaq& daq, ProportionalScheme& scheme,
+                            const config::LoopParams& p) {
+  RtLoop loop(daq, scheme, p, {}, {}, {}, real_time(0.01));
+  try {
+    loop.start();
+  } catch (const rt::RtPolicyError& e) {
+    return e.what();
+  }
+  return "(started without a refusal)";
 }
 
 TEST(RtThreadTest, BadPriorityAndUnavailableCpu) {
@@ -271,17 +291,7 @@ TEST(RtThreadTest, BadPriorityAndUnavailableCpu) {
   // A CPU this process may not use: enforce refuses naming it, best_effort runs unpinned.
   config::LoopParams p = loop_params(config::RealtimePolicy::kEnforce, 5);
   p.cpu = CPU_SETSIZE - 1;
-  {
-    RtLoop loop(daq, scheme, p, {}, {}, {}, real_time(0.01));
-    try {
-      loop.start();
-      FAIL() << "no exception";
-    } catch (const rt::RtPolicyError& e) {
-      EXPECT_NE(std::string(e.what()).find("loop.cpu 1023 is not in the CPU set"),
-                std::string::npos)
-          << e.what();
-    }
-  }
+  EXPECT_THAT(enforce_refusal(daq, scheme, p), HasSubstr("loop.cpu 1023 is not in the CPU set"));
   p.realtime = config::RealtimePolicy::kBestEffort;
   RtLoop loop(daq, scheme, p, {}, {}, {}, real_time(0.01));
   loop.start();
@@ -453,21 +463,12 @@ TEST(RtThreadTest, ACpuLeftOutOfTheProcessAffinityLikeIsolcpusIsStillUsed) {
   // isolcpus= leaves the isolated CPU out of every process's default affinity.
   const AffinityScope isolated(std::vector<int>(cpus.begin(), cpus.end() - 1));
   ASSERT_TRUE(isolated.ok());
-  ScriptedDaq daq;
-  ProportionalScheme scheme;
-  config::LoopParams p = loop_params(config::RealtimePolicy::kBestEffort, 7);
-  p.cpu = cpu;
   ThreadView view;
-  RunOptions o = real_time(0.02);
-  o.hooks.before_cycles = &observe_thread;
-  o.hooks.context = &view;
-  RtLoop loop(daq, scheme, p, {}, {}, {}, o);
-  loop.start();
-  EXPECT_EQ(loop.wait(), LoopExit::kDurationElapsed);
+  const LoopStats s = run_pinned(cpu, view);
   EXPECT_EQ(view.cpu.load(), cpu);
-  EXPECT_EQ(loop.stats().rt.cpu, cpu);
-  EXPECT_TRUE(loop.stats().rt.helpers_off_cpu);
-  for (const std::string& w : loop.stats().rt.warnings) {
+  EXPECT_EQ(s.rt.cpu, cpu);
+  EXPECT_TRUE(s.rt.helpers_off_cpu);
+  for (const std::string& w : s.rt.warnings) {
     EXPECT_EQ(w.find("loop.cpu"), std::string::npos) << w;
   }
   EXPECT_FALSE(may_run_on(gettid(), cpu)) << "an isolated CPU is not handed out afterwards";
@@ -482,18 +483,8 @@ TEST(RtThreadTest, TheOnlyCpuOfTheProcessIsRefusedUnderEnforceAndSharedUnderBest
   ProportionalScheme scheme;
   config::LoopParams p = loop_params(config::RealtimePolicy::kEnforce, 5);
   p.cpu = cpus.front();
-  {
-    RtLoop loop(daq, scheme, p, {}, {}, {}, real_time(0.01));
-    try {
-      loop.start();
-      FAIL() << "no exception";
-    } catch (const rt::RtPolicyError& e) {
-      EXPECT_NE(std::string(e.what()).find("loop.cpu " + std::to_string(p.cpu) +
-                                           " is the only CPU this process may use"),
-                std::string::npos)
-          << e.what();
-    }
-  }
+  EXPECT_THAT(enforce_refusal(daq, scheme, p), HasSubstr("loop.cpu " + std::to_string(p.cpu) +
+                                                         " is the only CPU this process may use"));
   p.realtime = config::RealtimePolicy::kBestEffort;
   RtLoop loop(daq, scheme, p, {}, {}, {}, real_time(0.01));
   loop.start();

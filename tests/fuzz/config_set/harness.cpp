@@ -35,15 +35,10 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   if (!flexctl::fuzz::accepted<ConfigError>([&] { config = flexctl::config::load(request); })) {
     return 0;
   }
-  const std::string dumped = flexctl::config::to_yaml(config);
-  Config again;
-  try {
-    again = flexctl::config::load_text(LoadRequest{}, dumped);
-  } catch (const ConfigError& e) {
-    flexctl::fuzz::fuzz_bug("to_yaml of a configuration set by --set does not load", e.what());
-  }
-  if (flexctl::config::to_yaml(again) != dumped) {
-    flexctl::fuzz::fuzz_bug("to_yaml of a configuration set by --set loads to another one", dumped);
-  }
+  flexctl::fuzz::expect_round_trip<ConfigError>(
+      flexctl::config::to_yaml(config),
+      [](const std::string& text) { return flexctl::config::load_text(LoadRequest{}, text); },
+      [](const Config& c) { return flexctl::config::to_yaml(c); },
+      "to_yaml of a configuration set by --set");
   return 0;
 }

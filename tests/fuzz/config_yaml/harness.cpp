@@ -29,16 +29,10 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       })) {
     return 0;
   }
-  const std::string dumped = flexctl::config::to_yaml(config);
-  Config again;
-  try {
-    again = flexctl::config::load_text(kRequest, dumped);
-  } catch (const ConfigError& e) {
-    flexctl::fuzz::fuzz_bug("to_yaml of a loaded configuration does not load", e.what());
-  }
-  if (flexctl::config::to_yaml(again) != dumped) {
-    flexctl::fuzz::fuzz_bug("to_yaml of a loaded configuration loads to another configuration",
-                            dumped);
-  }
+  flexctl::fuzz::expect_round_trip<ConfigError>(
+      flexctl::config::to_yaml(config),
+      [](const std::string& text) { return flexctl::config::load_text(kRequest, text); },
+      [](const Config& c) { return flexctl::config::to_yaml(c); },
+      "to_yaml of a loaded configuration");
   return 0;
 }

@@ -28,17 +28,18 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       })) {
     return 0;
   }
+  const auto write = [](const ModelFile& m) {
+    return flexctl::config::format_model_file(m.models, m.metadata, kName);
+  };
   std::string written;
-  ModelFile again;
   try {
-    written = flexctl::config::format_model_file(model.models, model.metadata, kName);
-    again = flexctl::config::parse_model_file(written, kName);
+    written = write(model);
   } catch (const ConfigError& e) {
-    flexctl::fuzz::fuzz_bug("an accepted model file does not survive writing and reading",
-                            e.what());
+    flexctl::fuzz::fuzz_bug("the writer refuses a model file the reader accepted", e.what());
   }
-  if (flexctl::config::format_model_file(again.models, again.metadata, kName) != written) {
-    flexctl::fuzz::fuzz_bug("an accepted model file changes when written a second time", written);
-  }
+  flexctl::fuzz::expect_round_trip<ConfigError>(
+      written,
+      [](const std::string& text) { return flexctl::config::parse_model_file(text, kName); }, write,
+      "an accepted model file, written");
   return 0;
 }
