@@ -16,6 +16,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <ctime>
+#include <memory>
 #include <system_error>
 #include <utility>
 
@@ -44,17 +45,16 @@ std::size_t page_size() noexcept {
   return p > 0 ? static_cast<std::size_t>(p) : 4096u;
 }
 
-/// Calls `f(tid)` for every thread of the process (/proc/self/task), without allocating.
+/// Calls `f(tid)` for every thread of the process (/proc/self/task). Allocates nothing itself.
 template <class F>
-void for_each_thread(F&& f) noexcept {
-  DIR* d = ::opendir("/proc/self/task");
-  if (d == nullptr) return;
-  while (const dirent* e = ::readdir(d)) {
+void for_each_thread(F&& f) {
+  const std::unique_ptr<DIR, int (*)(DIR*)> d(::opendir("/proc/self/task"), &::closedir);
+  if (!d) return;
+  while (const dirent* e = ::readdir(d.get())) {
     char* end = nullptr;
     const long tid = std::strtol(e->d_name, &end, 10);
     if (end != e->d_name && *end == '\0' && tid > 0) f(static_cast<pid_t>(tid));
   }
-  ::closedir(d);
 }
 
 /// "flexctl-telem (1234)": the thread's name from /proc and its id, for messages.
