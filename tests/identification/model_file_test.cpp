@@ -13,6 +13,8 @@
 #include <sstream>
 #include <string>
 
+#include "support/file_size_limit.hpp"
+
 namespace flexctl::config {
 namespace {
 
@@ -308,6 +310,32 @@ TEST_F(ModelFileTest, MissingFileAndDirectoryAreRefused) {
   EXPECT_THROW((void)read_model_file((dir_ / "nope.yaml").string()), ConfigError);
   EXPECT_THROW((void)read_model_file(dir_.string()), ConfigError);
   EXPECT_THROW((void)read_model_file(""), ConfigError);
+}
+
+// A disk that fills up while a new model is written (a file that cannot grow past a few KiB,
+// far below the model's size): the write is refused naming why, and the model file already
+// there is left whole, not half-overwritten, with no temporary file beside it.
+TEST_F(ModelFileTest, AFullDiskLeavesTheOldModelFileWhole) {
+  mpc::PlantStepModels changed = sample_models();
+  changed.ts_s = 0.02;
+  std::string error;
+  {
+    const flexctl::test::FileSizeLimit limit(4096);
+    try {
+      write_model_file(path_, changed, sample_metadata());
+    } catch (const ConfigError& e) {
+      error = e.what();
+    }
+  }
+  EXPECT_NE(error.find("File too large"), std::string::npos) << error;
+  std::ifstream in(path_);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  EXPECT_EQ(ss.str(), text_);
+  EXPECT_EQ(read_model_file(path_).models.ts_s, 0.01);
+  for (const auto& e : fs::directory_iterator(dir_)) {
+    EXPECT_EQ(e.path().filename(), "model.yaml") << "left behind: " << e.path();
+  }
 }
 
 TEST_F(ModelFileTest, WriterRefusesBadModelsAndUnwritablePaths) {

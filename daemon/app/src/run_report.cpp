@@ -101,7 +101,7 @@ constexpr runtime::LoopExit kExits[] = {
     runtime::LoopExit::kFault,  runtime::LoopExit::kInternalError};
 
 runtime::Fault parse_fault(const std::string& s) {
-  for (int f = 0; f <= static_cast<int>(runtime::Fault::kTravelLimit); ++f) {
+  for (int f = 0; f <= static_cast<int>(runtime::kLastFault); ++f) {
     if (runtime::to_string(static_cast<runtime::Fault>(f)) == s)
       return static_cast<runtime::Fault>(f);
   }

@@ -32,6 +32,8 @@ std::string_view to_string(Fault f) noexcept {
       return "internal_error";
     case Fault::kTravelLimit:
       return "travel_limit";
+    case Fault::kTelemetryWrite:
+      return "telemetry_write";
   }
   return "unknown";
 }

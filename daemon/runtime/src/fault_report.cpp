@@ -88,6 +88,10 @@ std::string describe(const FaultInfo& i) {
       if (!std::isfinite(i.value)) return name + ": theta is " + num(i.value) + " (not a number)";
       return name + ": |theta| = " + num(std::abs(i.value)) + " deg exceeds " + num(i.limit) +
              " deg (identification.travel_limit_deg)";
+    case Fault::kTelemetryWrite:
+      return name + ": the telemetry CSV could not be written (" +
+             std::strerror(static_cast<int>(i.count)) +
+             "); it ends on the last whole row written before";
   }
   return name;
 }

@@ -298,6 +298,18 @@ void RtLoop::run_cycles() noexcept {
         arm_request_.exchange(false, std::memory_order_acq_rel)) {
       cycle_.request_arm();
     }
+    if (telemetry_ != nullptr && !cycle_.faulted()) {
+      // A run whose record cannot be kept is not worth continuing: end it as a fault, in a
+      // sample of its own that zeroes the outputs (a disk that fills up ends the run safely).
+      if (const int err = telemetry_->write_error(); err != 0) {
+        cycle_.trip({.fault = Fault::kTelemetryWrite, .count = static_cast<std::uint64_t>(err)},
+                    in.sample, in.t_s);
+        publish(cycle_.last());
+        ++next_sample_;
+        exit_ = LoopExit::kFault;
+        return;
+      }
+    }
     const CycleRecord& rec = cycle_.step(in);
     wake_hist_.add(rec.wake_late_us);
     compute_hist_.add(rec.compute_us);

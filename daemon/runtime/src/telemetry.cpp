@@ -1,7 +1,9 @@
 #include "flexctl/runtime/telemetry.hpp"
 
+#include <fcntl.h>
 #include <pthread.h>
 #include <readerwriterqueue/readerwriterqueue.h>
+#include <unistd.h>
 
 #include <array>
 #include <cerrno>
@@ -36,7 +38,8 @@ constexpr int kLatencyDigits = 6;
 // at 100 Hz) and long enough to leave the CPU to the loop.
 constexpr std::chrono::milliseconds kWriterPoll{5};
 
-// stdio buffer of the CSV file, preallocated so the writer never allocates after setup.
+// Output buffer of the CSV file, preallocated so the writer never allocates after setup. It
+// only ever holds whole rows, and goes to the file in one write per drain (or when full).
 constexpr std::size_t kFileBufferBytes = 1 << 16;
 
 /// Appends to a fixed buffer; `ok` turns false when something did not fit.
@@ -164,13 +167,6 @@ struct TelemetryWriter::Impl {
         queue(capacity),
         file_buffer(kFileBufferBytes) {}
 
-  void write_raw(std::string_view s) noexcept {
-    if (write_errno.load(std::memory_order_relaxed) != 0) return;
-    if (std::fwrite(s.data(), 1, s.size(), file) != s.size()) {
-      write_errno.store(errno != 0 ? errno : EIO, std::memory_order_relaxed);
-    }
-  }
-
   void write_header() {
     std::string h;
     h += "# " + info.title + "\n";
@@ -202,10 +198,54 @@ struct TelemetryWriter::Impl {
     flush();
   }
 
-  void flush() noexcept {
-    if (std::fflush(file) != 0 && write_errno.load(std::memory_order_relaxed) == 0) {
-      write_errno.store(errno != 0 ? errno : EIO, std::memory_order_relaxed);
+  // The file only ever grows by whole buffers, which hold whole rows; when a write fails (a
+  // full disk, a file size limit) the file is cut back to the end of the last complete buffer,
+  // so that every row in it is whole, and nothing more is written: the loop sees write_error()
+  // and ends the run.
+  void fail(int err) noexcept {
+    if (write_errno.load(std::memory_order_relaxed) != 0) return;
+    (void)::ftruncate(fd, committed);
+    write_errno.store(err != 0 ? err : EIO, std::memory_order_relaxed);
+    used = 0;
+    buffered_rows = 0;
+  }
+
+  [[nodiscard]] bool write_all(const char* p, std::size_t n) noexcept {
+    while (n > 0) {
+      const ssize_t w = ::write(fd, p, n);
+      if (w < 0 && errno == EINTR) continue;
+      if (w <= 0) {
+        fail(w < 0 ? errno : ENOSPC);
+        return false;
+      }
+      p += w;
+      n -= static_cast<std::size_t>(w);
     }
+    return true;
+  }
+
+  void flush() noexcept {
+    if (used == 0 || write_errno.load(std::memory_order_relaxed) != 0) return;
+    if (write_all(file_buffer.data(), used)) {
+      committed += static_cast<off_t>(used);
+      used = 0;
+      written.fetch_add(buffered_rows, std::memory_order_relaxed);
+      buffered_rows = 0;
+    }
+  }
+
+  // Appends whole rows (or header lines) to the buffer, flushing it first when they do not fit.
+  void write_raw(std::string_view s) noexcept {
+    if (write_errno.load(std::memory_order_relaxed) != 0) return;
+    if (file_buffer.size() - used < s.size()) flush();
+    if (write_errno.load(std::memory_order_relaxed) != 0) return;
+    if (s.size() > file_buffer.size()) {
+      // Longer than the buffer (a header with a long configuration): straight to the file.
+      if (write_all(s.data(), s.size())) committed += static_cast<off_t>(s.size());
+      return;
+    }
+    std::memcpy(file_buffer.data() + used, s.data(), s.size());
+    used += s.size();
   }
 
   [[nodiscard]] std::string theta_is_truth_line() const {
@@ -220,15 +260,11 @@ struct TelemetryWriter::Impl {
     while (queue.try_dequeue(rec)) {
       const std::size_t len = format_csv_row(rec, info.theta_is_truth, info.law_status_names, row);
       write_raw(std::string_view(row.data(), len));
+      if (write_errno.load(std::memory_order_relaxed) == 0) ++buffered_rows;
       if (downstream != nullptr) downstream->push(rec);
       ++n;
     }
-    if (n > 0) {
-      flush();
-      if (write_errno.load(std::memory_order_relaxed) == 0) {
-        written.fetch_add(n, std::memory_order_relaxed);
-      }
-    }
+    if (n > 0) flush();
     return n;
   }
 
@@ -246,7 +282,10 @@ struct TelemetryWriter::Impl {
   RecordSink* downstream;
   moodycamel::ReaderWriterQueue<CycleRecord> queue;
   std::vector<char> file_buffer;
-  std::FILE* file = nullptr;
+  std::size_t used = 0;           // bytes of file_buffer not yet written
+  std::size_t buffered_rows = 0;  // rows among them
+  off_t committed = 0;            // bytes of the file known to be written, all of them whole rows
+  int fd = -1;
   std::thread thread;
   std::atomic<bool> stop{false};
   std::atomic<std::uint64_t> pushed{0};
@@ -266,13 +305,14 @@ TelemetryWriter::TelemetryWriter(const std::filesystem::path& file,
   }
   impl_ = std::make_unique<Impl>(file, static_cast<std::size_t>(params.ring_capacity), info,
                                  downstream);
-  impl_->file = std::fopen(file.c_str(), "w");
-  if (impl_->file == nullptr) {
+  impl_->fd = ::open(file.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (impl_->fd < 0) {
     const int err = errno;
     throw std::runtime_error("telemetry: cannot open '" + file.string() +
                              "' for writing: " + std::strerror(err));
   }
-  std::setvbuf(impl_->file, impl_->file_buffer.data(), _IOFBF, impl_->file_buffer.size());
+  // A header that cannot be written (the disk is full already) is not refused here: the loop
+  // sees write_error() before its first sample and ends the run with a fault that says why.
   impl_->write_header();
   if (start_writer) start();
 }
@@ -312,18 +352,20 @@ void TelemetryWriter::close() {
   m.write_raw("# end_time: " + utc_timestamp() + "\n");
   m.write_raw("# dropped " + std::to_string(m.dropped.load(std::memory_order_relaxed)) +
               " records\n");
-  const bool flush_failed = std::fflush(m.file) != 0;
-  const int flush_errno = errno;
-  const bool close_failed = std::fclose(m.file) != 0;
+  m.flush();
+  const bool close_failed = ::close(m.fd) != 0;
   const int close_errno = errno;
-  m.file = nullptr;
+  m.fd = -1;
   int err = m.write_errno.load(std::memory_order_relaxed);
-  if (err == 0 && flush_failed) err = flush_errno != 0 ? flush_errno : EIO;
   if (err == 0 && close_failed) err = close_errno != 0 ? close_errno : EIO;
   if (err != 0) {
     throw std::runtime_error("telemetry: writing '" + m.path.string() + "' failed after " +
                              std::to_string(m.written.load()) + " rows: " + std::strerror(err));
   }
+}
+
+int TelemetryWriter::write_error() const noexcept {
+  return impl_->write_errno.load(std::memory_order_relaxed);
 }
 
 TelemetryStats TelemetryWriter::stats() const noexcept {

@@ -12,6 +12,7 @@
 #include <thread>
 
 #include "doubles.hpp"
+#include "support/file_size_limit.hpp"
 #include "telemetry_util.hpp"
 
 namespace flexctl::runtime {
@@ -189,6 +190,46 @@ TEST_F(RtLoopTest, FaultEndsTheLoopWritesTheReportAndTheCompleteCsv) {
   EXPECT_EQ(csv.rows.back()[csv.column("status")], "fault");
   EXPECT_EQ(csv.rows.back()[csv.column("v_m_v")], "0");
   EXPECT_EQ(csv.trailer, "# dropped 0 records");
+}
+
+// A disk that fills up in mid-run: the loop ends the run as a fault in the next sample, at 0 V,
+// says why, and the CSV keeps only whole rows.
+TEST_F(RtLoopTest, TelemetryThatCannotBeWrittenEndsTheRunAsAFaultAtZeroVolts) {
+  // Above the writer's 64 KiB buffer, so the first buffer of rows reaches the file whole however
+  // far the stepped loop runs ahead of the writer, and a later one is cut short.
+  constexpr std::uint64_t kLimitBytes = 96 * 1024;
+  ScriptedDaq daq;
+  ProportionalScheme scheme;
+  LoopExit e = LoopExit::kNotRun;
+  std::string report;
+  {
+    const flexctl::test::FileSizeLimit limit(kLimitBytes);
+    RtLoop loop(daq, scheme, loop_, supervisor_, telemetry_, out_, stepped(0.0));
+    loop.arm();
+    loop.start();
+    e = loop.wait();
+    const LoopStats s = loop.stats();
+    EXPECT_EQ(s.fault, Fault::kTelemetryWrite);
+    EXPECT_NE(s.telemetry_error.find("File too large"), std::string::npos) << s.telemetry_error;
+    ASSERT_TRUE(loop.last_fault().has_value());
+    EXPECT_EQ(loop.last_fault()->info.fault, Fault::kTelemetryWrite);
+    report = format_fault_report(*loop.last_fault(), false);
+  }
+  EXPECT_EQ(e, LoopExit::kFault);
+  EXPECT_EQ(exit_code(e), 3);
+  EXPECT_TRUE(left_through_make_safe(daq));
+  EXPECT_NE(report.find("telemetry_write: the telemetry CSV could not be written (File too large)"),
+            std::string::npos)
+      << report;
+  EXPECT_TRUE(std::filesystem::exists(out_ / "fault_report.txt"));
+
+  const test::Csv csv = read_csv(out_ / "telemetry.csv");
+  ASSERT_GT(csv.rows.size(), 0u);
+  for (std::size_t k = 0; k < csv.rows.size(); ++k) {
+    ASSERT_EQ(csv.rows[k].size(), csv.header.size()) << "row " << k;
+    if (k > 0) ASSERT_LT(std::stoull(csv.rows[k - 1][0]), std::stoull(csv.rows[k][0]));
+  }
+  EXPECT_LE(std::filesystem::file_size(out_ / "telemetry.csv"), kLimitBytes);
 }
 
 void throwing_hook(void*) { throw std::runtime_error("hook failed on purpose"); }

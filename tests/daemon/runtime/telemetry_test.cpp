@@ -3,6 +3,8 @@
 #include <gtest/gtest.h>
 
 #include <array>
+#include <cerrno>
+#include <chrono>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -11,6 +13,7 @@
 #include <vector>
 
 #include "flexctl/version.hpp"
+#include "support/file_size_limit.hpp"
 #include "telemetry_util.hpp"
 
 namespace flexctl::runtime {
@@ -163,6 +166,57 @@ TEST(TelemetryTest, FullDiskIsReportedByClose) {
   } catch (const std::runtime_error& e) {
     EXPECT_NE(std::string(e.what()).find("No space left on device"), std::string::npos) << e.what();
   }
+}
+
+// The file stops growing in mid-run (a disk that fills up): the writer cuts the file back to
+// its last whole row, writes nothing more and says why, so that what is kept is all valid.
+TEST(TelemetryTest, AFileThatCannotGrowEndsOnItsLastWholeRow) {
+  const auto file = temp_file("limited.csv");
+  // Far below the 64 KiB buffer, so a buffer is cut short in the middle of a row.
+  constexpr std::uint64_t kLimitBytes = 24 * 1024;
+  constexpr std::uint64_t kBatch = 40;
+  // Guard against a writer that never drains in a broken build; not a timing assertion.
+  constexpr auto kHangGuard = std::chrono::seconds(20);
+  std::uint64_t pushed = 0;
+  std::string error;
+  int write_error = 0;
+  TelemetryStats stats;
+  {
+    const flexctl::test::FileSizeLimit limit(kLimitBytes);
+    TelemetryWriter w(file, config::TelemetryParams{}, TelemetryInfo{});
+    const auto give_up = std::chrono::steady_clock::now() + kHangGuard;
+    while (w.write_error() == 0 && std::chrono::steady_clock::now() < give_up) {
+      for (std::uint64_t k = 0; k < kBatch; ++k) ASSERT_TRUE(w.try_push(record(pushed++)));
+      while (w.stats().written < pushed && w.write_error() == 0 &&
+             std::chrono::steady_clock::now() < give_up) {
+        std::this_thread::yield();
+      }
+    }
+    write_error = w.write_error();
+    try {
+      w.close();
+    } catch (const std::runtime_error& e) {
+      error = e.what();
+    }
+    stats = w.stats();
+  }
+  EXPECT_EQ(write_error, EFBIG);
+  EXPECT_NE(error.find("File too large"), std::string::npos) << error;
+  EXPECT_LE(std::filesystem::file_size(file), kLimitBytes);
+
+  std::ifstream in(file, std::ios::binary);
+  const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  ASSERT_FALSE(text.empty());
+  EXPECT_EQ(text.back(), '\n') << "the file ends inside a row";
+  const test::Csv csv = read_csv(file);
+  ASSERT_GT(csv.rows.size(), 0u);
+  EXPECT_EQ(csv.rows.size(), stats.written);
+  EXPECT_LT(stats.written, pushed);
+  for (std::size_t k = 0; k < csv.rows.size(); ++k) {
+    ASSERT_EQ(csv.rows[k].size(), csv.header.size()) << "row " << k;
+    ASSERT_EQ(std::stoull(csv.rows[k][0]), k);
+  }
+  EXPECT_TRUE(csv.tail.empty()) << "nothing is written after the failure, not even a trailer";
 }
 
 // Law status names as a law gives them (static storage), the second one longer than any DMC

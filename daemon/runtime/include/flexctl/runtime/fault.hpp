@@ -28,7 +28,11 @@ enum class Fault : std::uint8_t {
   kQpIterationBurst,  ///< `supervisor.qp_iteration_limit_burst` QP iteration limits in a row
   kInternalError,     ///< an exception reached the loop wrapper
   kTravelLimit,       ///< identification: |theta| > identification.travel_limit_deg
+  kTelemetryWrite,    ///< the telemetry CSV could not be written (disk full...): no record
 };
+
+/// The last Fault, for code that goes over all of them.
+inline constexpr Fault kLastFault = Fault::kTelemetryWrite;
 
 /// Name of a fault as used in telemetry, fault reports and JSON. @note Real-time safe.
 [[nodiscard]] std::string_view to_string(Fault f) noexcept;
@@ -46,7 +50,7 @@ struct FaultInfo {
   double value = std::numeric_limits<double>::quiet_NaN();  ///< offending value [unit of limit]
   double limit = std::numeric_limits<double>::quiet_NaN();  ///< limit it crossed
   hal::IoStatus io = hal::IoStatus::kOk;                    ///< DAQ status, for DAQ faults
-  std::uint64_t count = 0;                                  ///< run length, for burst faults
+  std::uint64_t count = 0;  ///< run length, for burst faults; errno, for kTelemetryWrite
 };
 
 }  // namespace flexctl::runtime

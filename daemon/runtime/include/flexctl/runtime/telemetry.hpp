@@ -78,6 +78,11 @@ class TelemetryWriter final : public RecordSink {
   /// @note Not real-time safe.
   void close();
 
+  /// The errno of the first failed write (ENOSPC on a full disk, EFBIG past a file size limit),
+  /// 0 while every write succeeded. From then on nothing more is written and the file ends on
+  /// the last whole row written before it. Any thread. @note Real-time safe.
+  [[nodiscard]] int write_error() const noexcept;
+
   /// Counters; safe to read from any thread at any time. @note Real-time safe.
   [[nodiscard]] TelemetryStats stats() const noexcept;
   /// Records the ring holds without dropping (at least `ring_capacity`).
