@@ -70,9 +70,11 @@ flexctl_add_test(comedi_daq_test
   LABELS comedi)
 
 # flexctl itself on the Comedi backend against the preloaded fake (issue 8): metrics beside the
-# sim backend, faults that must leave the board at 0 V, refusals at start.
+# sim backend, faults that must leave the board at 0 V, refusals at start; and (issue 20) the
+# service killed in mid-run, then safe-outputs and a restart.
 find_package(Python3 REQUIRED COMPONENTS Interpreter)
-foreach(case metrics read_eio write_eio rail missing_device bad_channel safe_outputs)
+foreach(case metrics read_eio write_eio rail missing_device bad_channel safe_outputs
+    killed_serve)
   add_test(NAME comedi_e2e_${case}
     COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/e2e_flexctl.py
       $<TARGET_FILE:flexctl> "${FAKECOMEDI_PRELOAD}"

@@ -4,15 +4,19 @@
 
 usage: e2e_flexctl.py FLEXCTL FAKE_PRELOAD CALIBRATION_FILE CASE
 
-CASE is one of: metrics, read_eio, write_eio, rail, missing_device, bad_channel, safe_outputs.
+CASE is one of: metrics, read_eio, write_eio, rail, missing_device, bad_channel, safe_outputs,
+killed_serve.
 Exit 0 when the case behaves as specified, 1 (with the reason) when not.
 """
 import csv
 import json
 import os
+import signal
+import socket
 import subprocess
 import sys
 import tempfile
+import time
 
 LSB_V = 20.0 / 65535.0  # one code of a 16-bit converter on +-10 V
 
@@ -146,6 +150,116 @@ def case_safe_outputs(flexctl, preload, cal, tmp):
     return 0
 
 
+def ask(sock_path, request, timeout=5.0):
+    """One request line to the service, its answer line as an object."""
+    with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as s:
+        s.settimeout(timeout)
+        s.connect(sock_path)
+        s.sendall((json.dumps(request) + "\n").encode())
+        answer = b""
+        while not answer.endswith(b"\n"):
+            chunk = s.recv(65536)
+            if not chunk:
+                break
+            answer += chunk
+    return json.loads(answer)
+
+
+def start_serve(flexctl, cal, tmp, state, sock, env_extra):
+    env = dict(os.environ)
+    env.update(env_extra)
+    p = subprocess.Popen([flexctl, "--set", f"daq.calibration_file={cal}", "--log-level", "warn",
+                          "serve", "--backend", "comedi", "--socket", sock, "--state-dir", state],
+                         env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    # Bounds only turn a service that never comes up into a failure; nothing is timed.
+    for _ in range(600):
+        if p.poll() is not None:
+            raise RuntimeError(f"serve exited {p.returncode}: {p.stderr.read()}")
+        if os.path.exists(sock):
+            try:
+                if ask(sock, {"cmd": "hello"})["ok"]:
+                    return p
+            except OSError:
+                pass
+        time.sleep(0.05)
+    p.kill()
+    raise RuntimeError("serve did not answer on its socket")
+
+
+def case_killed_serve(flexctl, preload, cal, tmp):
+    # SIGKILL of the service in mid-run: nothing of it runs again, so what is left must already
+    # be safe or made safe from outside: the telemetry it had handed to the kernel, the unit's
+    # ExecStopPost (safe-outputs) for the pins, and the next service for the run's record.
+    state, sock = os.path.join(tmp, "state"), os.path.join(tmp, "flexctl.sock")
+    env = comedi_env(preload, tmp, FLEXCTL_RUNTIME_DIR=tmp)
+    try:
+        serve = start_serve(flexctl, cal, tmp, state, sock, env)
+    except RuntimeError as e:
+        return fail(str(e))
+    a = ask(sock, {"cmd": "run", "scheme": "MP"})
+    if not a.get("ok"):
+        serve.kill()
+        return fail(f"run refused: {a}")
+    run_dir = a["job"]["run_dir"]
+    sample = 0
+    for _ in range(600):
+        st = ask(sock, {"cmd": "status"})
+        sample = st.get("job", {}).get("progress", {}).get("sample", 0)
+        if sample >= 300:
+            break
+        time.sleep(0.05)
+    os.kill(serve.pid, signal.SIGKILL)
+    serve.wait()
+    if sample < 300:
+        return fail(f"the run did not get going (sample {sample})")
+    # Flushed at least every second: at 10 ms a sample, the CSV reaches at least 100 samples
+    # short of what the service reported just before the kill.
+    rows = telemetry_rows(os.path.join(run_dir, "telemetry.csv"))
+    header_len = len(rows[0]) if rows else 0
+    for i, r in enumerate(rows):
+        if len(r) != header_len or None in r.values() or int(r["sample"]) != i:
+            return fail(f"telemetry row {i} is not a whole row in order: {r}")
+    if not rows or int(rows[-1]["sample"]) < sample - 100:
+        return fail(f"the CSV ends at sample {rows[-1]['sample'] if rows else None}, the service "
+                    f"had reached {sample} before the kill")
+    driven = abs(float(rows[-1]["v_m_v"])) > 0.0
+    # ExecStopPost, against a board that holds driven outputs, as the killed service left them.
+    c = run(flexctl, ["safe-outputs", "--backend", "comedi", "--set",
+                      f"daq.calibration_file={cal}", "--log-level", "info"],
+            comedi_env(preload, tmp, FAKECOMEDI_AO_CODES="0=52000,1=9000",
+                       FLEXCTL_RUNTIME_DIR=tmp))
+    if c.returncode != 0:
+        return fail(f"safe-outputs exited {c.returncode}: {c.stderr}")
+    with open(os.path.join(tmp, "ao.log")) as f:
+        closes = [line.split() for line in f if line.startswith("close")]
+    if not closes:
+        return fail("safe-outputs did not close the device")
+    pins = {kv.split("=")[0]: float(kv.split("=")[1]) for kv in closes[-1][1:]}
+    if abs(pins["ao0"]) > 1.5 * LSB_V or abs(pins["ao1"]) > 1.5 * LSB_V:
+        return fail(f"the fake's AO pins read {pins} after safe-outputs, not 0 V")
+    # The restarted service: idle, nothing driven, and the run reported as interrupted.
+    os.unlink(sock)
+    try:
+        serve = start_serve(flexctl, cal, tmp, state, sock, env)
+    except RuntimeError as e:
+        return fail(f"restart: {e}")
+    st = ask(sock, {"cmd": "status"})
+    serve.send_signal(signal.SIGTERM)
+    serve.wait(timeout=30)
+    if st.get("state") != "idle" or "job" in st:
+        return fail(f"the restarted service is not idle: {st}")
+    if st.get("interrupted_runs") != [run_dir]:
+        return fail(f"interrupted_runs is {st.get('interrupted_runs')}, not [{run_dir}]")
+    with open(os.path.join(run_dir, "run.json")) as f:
+        manifest = json.load(f)
+    if manifest.get("exit") != "interrupted":
+        return fail(f"run.json exit is {manifest.get('exit')}")
+    print(f"killed at sample {sample} (outputs {'driven' if driven else 'at 0 V'}); CSV valid to "
+          f"sample {rows[-1]['sample']}; safe-outputs left {pins}; restarted idle, "
+          f"interrupted_runs {st['interrupted_runs']}")
+    return 0
+
+
 def case_refused(flexctl, preload, cal, tmp, expect, *more):
     c = run(flexctl, comedi_args(cal, tmp, 1, *more), comedi_env(preload, tmp))
     if c.returncode != 2:
@@ -172,6 +286,8 @@ def main(argv):
             return case_fault(flexctl, preload, cal, tmp, FAKECOMEDI_AI="0=10.5")
         if case == "safe_outputs":
             return case_safe_outputs(flexctl, preload, cal, tmp)
+        if case == "killed_serve":
+            return case_killed_serve(flexctl, preload, cal, tmp)
         if case == "missing_device":
             return case_refused(flexctl, preload, cal, tmp, "/dev/comedi7",
                                 "--set", "daq.device=/dev/comedi7")

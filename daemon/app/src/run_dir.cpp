@@ -10,10 +10,13 @@
 #include <cstdio>
 #include <cstring>
 #include <ctime>
+#include <fstream>
+#include <iterator>
 #include <stdexcept>
 #include <system_error>
 
 #include "flexctl/app/json.hpp"
+#include "flexctl/app/json_reader.hpp"
 #include "flexctl/version.hpp"
 
 namespace flexctl::app {
@@ -245,6 +248,44 @@ std::vector<fs::path> prune_runs(const fs::path& runs_dir, std::uint64_t keep_ru
     total -= bytes[i];
   }
   return deleted;
+}
+
+std::vector<fs::path> mark_interrupted_runs(const fs::path& runs_dir) {
+  // What manifest_json writes for a run that has not ended; keys are unique and a string's
+  // quotes are escaped, so this text occurs once, as the member itself.
+  constexpr std::string_view kOpen = "\"exit\":null";
+  const std::string marked = std::string("\"exit\":\"") + kInterruptedExit + "\"";
+  // Generous bounds: a run.json holds every setpoint change of its run.
+  constexpr JsonLimits kManifestLimits{
+      .max_depth = 4, .max_items = 1u << 20, .max_bytes = 64u << 20};
+  std::vector<fs::path> found;
+  std::error_code ec;
+  std::vector<fs::path> dirs;
+  for (const auto& e : fs::directory_iterator(runs_dir, ec)) {
+    if (e.is_directory(ec) && fs::exists(e.path() / kManifestFile, ec)) dirs.push_back(e.path());
+  }
+  std::sort(dirs.begin(), dirs.end());
+  for (const fs::path& d : dirs) {
+    try {
+      const fs::path file = d / kManifestFile;
+      std::ifstream in(file, std::ios::binary);
+      if (!in) throw std::runtime_error(std::strerror(errno));
+      std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+      auto parsed = parse_json(text, kManifestLimits);
+      if (auto* err = std::get_if<std::string>(&parsed)) throw std::runtime_error(*err);
+      const JsonValue& v = std::get<JsonValue>(parsed);
+      const JsonValue* exit = v.is_object() ? v.find("exit") : nullptr;
+      if (exit == nullptr || !exit->is_null()) continue;
+      const std::size_t at = text.find(kOpen);
+      if (at == std::string::npos) throw std::runtime_error("no \"exit\":null member");
+      text.replace(at, kOpen.size(), marked);
+      write_run_file(d, kManifestFile, text);
+      found.push_back(d);
+    } catch (const std::exception& e) {
+      spdlog::error("cannot check whether the run {} ended: {}", d.string(), e.what());
+    }
+  }
+  return found;
 }
 
 }  // namespace flexctl::app

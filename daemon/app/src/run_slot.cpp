@@ -73,7 +73,15 @@ RunSlot::RunSlot(const config::Config& cfg, const hal::BeamModel& plant, Rig& ri
       options_(std::move(options)),
       runs_dir_(make_dir(options_.state_dir / "runs")),
       models_dir_(make_dir(options_.state_dir / "models")),
-      run_cfg_(cfg) {}
+      interrupted_(mark_interrupted_runs(runs_dir_)),
+      run_cfg_(cfg) {
+  for (const fs::path& d : interrupted_) {
+    spdlog::warn(
+        "the run {} was interrupted (the service ended without ending it); its "
+        "telemetry is valid up to its last row",
+        d.string());
+  }
+}
 
 RunSlot::~RunSlot() { (void)poll(true); }
 

@@ -98,6 +98,9 @@ std::string status_answer(const RunSlot& slot, const config::Config& cfg, bool t
     }
     j.end_object();
   }
+  j.key("interrupted_runs").begin_array();
+  for (const std::filesystem::path& d : slot.interrupted()) j.value(d.string());
+  j.end_array();
   j.key("last_fault");
   if (!last || last->fault.empty()) {
     j.null();

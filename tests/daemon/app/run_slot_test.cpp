@@ -10,11 +10,14 @@
 
 #include <chrono>
 #include <filesystem>
+#include <fstream>
+#include <iterator>
 #include <optional>
 #include <string>
 #include <thread>
 
 #include "flexctl/app/rig.hpp"
+#include "flexctl/app/run_dir.hpp"
 #include "flexctl/app/setup.hpp"
 #include "flexctl/config/config.hpp"
 #include "flexctl/hal/beam_model.hpp"
@@ -214,6 +217,41 @@ TEST_F(RunSlotTest, OldRunsArePrunedToTheConfiguredCount) {
     dirs += e.is_directory();
   EXPECT_EQ(dirs, 2u);
   EXPECT_TRUE(std::filesystem::exists(slot.last()->job.dir));  // the newest is kept
+}
+
+// A service killed in mid-run leaves a run.json without an exit: the next slot finds it, reports
+// it as interrupted (once: it marks run.json) and leaves the runs that ended alone.
+TEST_F(RunSlotTest, RunsLeftUnendedByAKilledServiceAreReportedOnceAsInterrupted) {
+  const std::filesystem::path killed = dir_ / "runs" / "20261221T170000.000Z-MP";
+  const std::filesystem::path ended = dir_ / "runs" / "20261221T160000.000Z-MP";
+  RunManifest m;
+  m.command = "serve run";
+  m.job = "MP";
+  m.rig_name = "lab \"exit\":null rig";  // the member's text inside a string is not the member
+  m.start_time = "2026-12-21T17:00:00.000Z";
+  std::filesystem::create_directories(killed);
+  write_run_file(killed, kManifestFile, manifest_json(m));
+  m.end_time = "2026-12-21T16:01:00.000Z";
+  m.exit = "duration_elapsed";
+  std::filesystem::create_directories(ended);
+  write_run_file(ended, kManifestFile, manifest_json(m));
+  const auto read = [](const std::filesystem::path& f) {
+    std::ifstream in(f);
+    return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  };
+  const std::string ended_before = read(ended / kManifestFile);
+
+  RunSlot& slot = make();
+  ASSERT_EQ(slot.interrupted().size(), 1u);
+  EXPECT_EQ(slot.interrupted()[0], killed);
+  EXPECT_EQ(slot.state(), SlotState::kIdle);
+  const std::string marked = read(killed / kManifestFile);
+  EXPECT_TRUE(contains(marked, "\"exit\":\"interrupted\"")) << marked;
+  EXPECT_TRUE(contains(marked, "lab \\\"exit\\\":null rig")) << marked;
+  EXPECT_EQ(read(ended / kManifestFile), ended_before);
+
+  slot_.reset();
+  EXPECT_TRUE(make().interrupted().empty());
 }
 
 TEST_F(RunSlotTest, DestroyingTheSlotStopsItsJobAtZeroVolts) {

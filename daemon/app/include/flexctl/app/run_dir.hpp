@@ -76,6 +76,18 @@ struct RunManifest {
   std::vector<std::pair<double, double>> setpoint_changes;
 };
 
+/// The `exit` a run.json gets when its run never ended: the process was killed (SIGKILL, a
+/// watchdog, a power cut) in mid-run. Its telemetry CSV is valid up to a recent sample.
+inline constexpr const char* kInterruptedExit = "interrupted";
+
+/// The run directories under `runs_dir` whose run.json says the run never ended (`exit` null),
+/// sorted by name (the start time). Each is marked as it is found: its run.json gets `exit`
+/// kInterruptedExit (written atomically), so a run is reported as interrupted once, by the
+/// service that started after it. Never throws: a run.json that cannot be read or marked is
+/// logged and skipped.
+[[nodiscard]] std::vector<std::filesystem::path> mark_interrupted_runs(
+    const std::filesystem::path& runs_dir);
+
 /// run.json of a manifest, with the build's version and git revision.
 [[nodiscard]] std::string manifest_json(const RunManifest& m);
 

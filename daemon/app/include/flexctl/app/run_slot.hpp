@@ -15,6 +15,7 @@
 #include <span>
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include "flexctl/app/identify_job.hpp"
 #include "flexctl/app/rig.hpp"
@@ -148,6 +149,11 @@ class RunSlot {
   [[nodiscard]] std::span<const std::string_view> law_status_names() const noexcept;
   /// The summary of the last job that ended, if any.
   [[nodiscard]] const std::optional<JobSummary>& last() const noexcept { return last_; }
+  /// The runs a previous service left unended (killed in mid-run), found and marked when this
+  /// slot was made (mark_interrupted_runs).
+  [[nodiscard]] const std::vector<std::filesystem::path>& interrupted() const noexcept {
+    return interrupted_;
+  }
   [[nodiscard]] const std::filesystem::path& runs_dir() const noexcept { return runs_dir_; }
   [[nodiscard]] const std::filesystem::path& models_dir() const noexcept { return models_dir_; }
 
@@ -164,6 +170,7 @@ class RunSlot {
   SlotOptions options_;
   std::filesystem::path runs_dir_;
   std::filesystem::path models_dir_;
+  std::vector<std::filesystem::path> interrupted_;
   std::uint64_t job_counter_ = 0;
 
   config::Config run_cfg_;  // the running scheme's configuration (its setpoint)
