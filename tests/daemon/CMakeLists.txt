@@ -53,7 +53,7 @@ set(flexctl_run_e2e_cases
   clean_end sigint sigterm
   stuck_theta stuck_strain rail_theta rail_strain nan_theta nan_strain
   read_error write_error slow_read angle_limit vibration_limit
-  safe_outputs)
+  safe_outputs full_disk)
 foreach(case ${flexctl_run_e2e_cases})
   add_test(NAME daemon_run_e2e_${case}
     COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/app/run_e2e.py $<TARGET_FILE:flexctl>

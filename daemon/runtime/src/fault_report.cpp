@@ -140,6 +140,9 @@ void write_fault_report(const FaultReport& report, const std::filesystem::path& 
   const bool closed = std::fclose(f) == 0;
   const int close_err = errno;
   if (!wrote || !closed) {
+    // A report cut short (a full disk) would read as a report of nothing: none is clearer, and
+    // the log and the exit say what the fault was.
+    (void)std::remove(file.c_str());
     throw std::runtime_error("fault report: writing '" + file.string() +
                              "' failed: " + std::strerror(!wrote ? write_err : close_err));
   }

@@ -5,7 +5,8 @@ hardware-in-the-loop run on the simulated rig): every way a run ends, each as it
 usage: run_e2e.py FLEXCTL CASE
 
 CASE is one of the keys of CASES below (fault kinds of sim.fault.* per channel, the angle and
-vibration limits, SIGINT/SIGTERM mid-run, a clean end, safe-outputs, the 60 s run).
+vibration limits, SIGINT/SIGTERM mid-run, a clean end, safe-outputs, a full disk, the 60 s
+run).
 Exit 0 when the case behaves as specified, 1 (with the reasons) when not.
 
 Every run checks what the end of a run must leave behind, whatever ended it (docs/outputs.md):
@@ -19,6 +20,7 @@ import csv
 import io
 import json
 import os
+import resource
 import signal
 import subprocess
 import sys
@@ -270,6 +272,37 @@ def case_clean_end(flexctl, out_dir):
           f"v_m {last['v_m_v']} V v_p {last['v_p_v']} V")
 
 
+def case_full_disk(flexctl, out_dir):
+    # The CSV cannot grow past 48 KiB (RLIMIT_FSIZE, as a full disk would refuse it; SIGXFSZ
+    # ignored so that the write fails instead of killing the process): the run must end as a
+    # telemetry_write fault, exit 3, with a CSV of whole rows only.
+    limit = 48 * 1024
+
+    def limited():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, resource.RLIM_INFINITY))
+
+    proc = subprocess.Popen([flexctl] + base_args(out_dir, 20), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, preexec_fn=limited)
+    rc, out, err = finish(proc)
+    demand(rc == 3, f"exit code {rc}, expected 3; stderr: {err}")
+    loop = parse_json(out, err)["loop"]
+    demand(loop["exit"] == "fault" and loop["fault"] == "telemetry_write",
+           f"--json loop exit {loop['exit']} fault {loop['fault']}, expected telemetry_write")
+    demand("File too large" in err, f"the log does not say why: {err}")
+    path = os.path.join(out_dir, "telemetry.csv")
+    demand(os.path.getsize(path) <= limit, f"the CSV is {os.path.getsize(path)} bytes")
+    with open(path) as f:
+        text = f.read()
+    demand(text.endswith("\n"), "the CSV ends inside a row")
+    rows = list(csv.reader(line for line in text.splitlines() if not line.startswith("#")))
+    header, body = rows[0], rows[1:]
+    demand(len(body) > 0, "no row reached the file")
+    for i, r in enumerate(body):
+        demand(len(r) == len(header) and int(r[0]) == i, f"row {i} is not whole and in order: {r}")
+    print(f"{len(body)} whole rows in {os.path.getsize(path)} bytes, then {loop['fault']}")
+
+
 def wait_for_rows(path, n, proc):
     """Blocks until the telemetry file holds n rows (the writer flushes as it goes)."""
     end = time.monotonic() + HANG_GUARD_S
@@ -359,6 +392,7 @@ CASES = {
     "angle_limit": case_angle_limit,
     "vibration_limit": case_vibration_limit,
     "safe_outputs": case_safe_outputs,
+    "full_disk": case_full_disk,
     "hil_60s": case_hil_60s,
 }
 
