@@ -537,9 +537,8 @@ void check_model_length(std::int64_t length, const std::string& what) {
   }
 }
 
-void write_model_file(const std::string& path, const mpc::PlantStepModels& models,
-                      const ModelMetadata& metadata) {
-  if (path.empty()) throw ConfigError("model file name is empty");
+std::string format_model_file(const mpc::PlantStepModels& models, const ModelMetadata& metadata,
+                              const std::string& path) {
   if (!std::isfinite(models.ts_s) || models.ts_s <= 0.0) {
     write_error(path, "ts_s (" + format_real(models.ts_s) + " s) must be a finite number > 0");
   }
@@ -664,11 +663,20 @@ void write_model_file(const std::string& path, const mpc::PlantStepModels& model
                                    static_cast<std::int64_t>(length), provenance, pairs)) +
        "\n";
   t += "end: true\n";
-  write_atomically(path, t);
+  return t;
+}
+
+void write_model_file(const std::string& path, const mpc::PlantStepModels& models,
+                      const ModelMetadata& metadata) {
+  if (path.empty()) throw ConfigError("model file name is empty");
+  write_atomically(path, format_model_file(models, metadata, path));
 }
 
 ModelFile read_model_file(const std::string& path) {
-  const std::string text = read_text(path);
+  return parse_model_file(read_text(path), path);
+}
+
+ModelFile parse_model_file(std::string_view text, const std::string& path) {
   const Source source{path, true};
   // read_text has bounded the size by the declared model length.
   const YamlNode root = detail::parse_document(text, source, text.size());

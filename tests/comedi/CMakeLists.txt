@@ -34,13 +34,16 @@ target_link_options(fakecomedi PRIVATE -Wl,--exclude-libs,ALL)
 #   LD_PRELOAD=$<TARGET_PROPERTY:fakecomedi,FAKECOMEDI_RUNTIME_PRELOAD>$<TARGET_FILE:fakecomedi>
 # (a target property, so the order in which directories are configured does not matter).
 set(fakecomedi_runtimes "")
-if(FLEXCTL_SANITIZE)
-  execute_process(COMMAND ${CMAKE_CXX_COMPILER} -print-file-name=libasan.so
-    OUTPUT_VARIABLE asan_runtime OUTPUT_STRIP_TRAILING_WHITESPACE)
-  execute_process(COMMAND ${CMAKE_CXX_COMPILER} -print-file-name=libubsan.so
-    OUTPUT_VARIABLE ubsan_runtime OUTPUT_STRIP_TRAILING_WHITESPACE)
-  set(fakecomedi_runtimes "${asan_runtime}:${ubsan_runtime}:")
+if(FLEXCTL_SANITIZERS STREQUAL "thread")
+  set(fakecomedi_runtime_names libtsan.so)
+elseif(FLEXCTL_SANITIZERS)
+  set(fakecomedi_runtime_names libasan.so libubsan.so)
 endif()
+foreach(runtime_name ${fakecomedi_runtime_names})
+  execute_process(COMMAND ${CMAKE_CXX_COMPILER} -print-file-name=${runtime_name}
+    OUTPUT_VARIABLE runtime OUTPUT_STRIP_TRAILING_WHITESPACE)
+  string(APPEND fakecomedi_runtimes "${runtime}:")
+endforeach()
 set_target_properties(fakecomedi PROPERTIES FAKECOMEDI_RUNTIME_PRELOAD "${fakecomedi_runtimes}")
 set(FAKECOMEDI_PRELOAD "${fakecomedi_runtimes}$<TARGET_FILE:fakecomedi>")
 
@@ -67,10 +70,11 @@ flexctl_add_test(comedi_daq_test
   LABELS comedi)
 
 # flexctl itself on the Comedi backend against the preloaded fake (issue 8): metrics beside the
-# sim backend, faults that must leave the board at 0 V, refusals at start.
+# sim backend, faults that must leave the board at 0 V, refusals at start; and (issue 20) the
+# service killed in mid-run, then safe-outputs and a restart.
 find_package(Python3 REQUIRED COMPONENTS Interpreter)
 foreach(case metrics read_eio write_eio rail missing_device bad_channel safe_outputs
-    held_by_service)
+    held_by_service killed_serve)
   add_test(NAME comedi_e2e_${case}
     COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/e2e_flexctl.py
       $<TARGET_FILE:flexctl> "${FAKECOMEDI_PRELOAD}"

@@ -13,6 +13,8 @@
 #include <sstream>
 #include <string>
 
+#include "support/file_size_limit.hpp"
+
 namespace flexctl::config {
 namespace {
 
@@ -163,6 +165,24 @@ TEST_F(ModelFileTest, RoundTripIsExact) {
   EXPECT_NE(text_.find("schema_version: 2"), std::string::npos);
   EXPECT_EQ(text_.substr(text_.size() - 10), "end: true\n");
   EXPECT_FALSE(fs::exists(path_ + ".tmp." + std::to_string(::getpid())));
+}
+
+TEST_F(ModelFileTest, TextEntryPointsAgreeWithTheFileOnes) {
+  // The writer's text is the file's bytes, and the reader of a text is the reader of the file.
+  EXPECT_EQ(format_model_file(sample_models(), sample_metadata(), path_), text_);
+  const ModelFile from_file = read_model_file(path_);
+  const ModelFile from_text = parse_model_file(text_, "named.yaml");
+  EXPECT_EQ(from_text.path, "named.yaml");
+  EXPECT_EQ(format_model_file(from_text.models, from_text.metadata, path_),
+            format_model_file(from_file.models, from_file.metadata, path_));
+  const std::string damaged = replaced("end: true", "end: false");
+  const std::string file_error = error_for(damaged);
+  try {
+    (void)parse_model_file(damaged, (dir_ / "damaged.yaml").string());
+    ADD_FAILURE() << "a damaged text was accepted";
+  } catch (const ConfigError& e) {
+    EXPECT_EQ(e.what(), file_error);
+  }
 }
 
 TEST_F(ModelFileTest, EmptyDateIsFilledInAndMetadataMayBeEdited) {
@@ -392,6 +412,32 @@ TEST_F(ModelFileTest, MissingFileAndDirectoryAreRefused) {
   EXPECT_THROW((void)read_model_file((dir_ / "nope.yaml").string()), ConfigError);
   EXPECT_THROW((void)read_model_file(dir_.string()), ConfigError);
   EXPECT_THROW((void)read_model_file(""), ConfigError);
+}
+
+// A disk that fills up while a new model is written (a file that cannot grow past a few KiB,
+// far below the model's size): the write is refused naming why, and the model file already
+// there is left whole, not half-overwritten, with no temporary file beside it.
+TEST_F(ModelFileTest, AFullDiskLeavesTheOldModelFileWhole) {
+  mpc::PlantStepModels changed = sample_models();
+  changed.ts_s = 0.02;
+  std::string error;
+  {
+    const flexctl::test::FileSizeLimit limit(4096);
+    try {
+      write_model_file(path_, changed, sample_metadata());
+    } catch (const ConfigError& e) {
+      error = e.what();
+    }
+  }
+  EXPECT_NE(error.find("File too large"), std::string::npos) << error;
+  std::ifstream in(path_);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  EXPECT_EQ(ss.str(), text_);
+  EXPECT_EQ(read_model_file(path_).models.ts_s, 0.01);
+  for (const auto& e : fs::directory_iterator(dir_)) {
+    EXPECT_EQ(e.path().filename(), "model.yaml") << "left behind: " << e.path();
+  }
 }
 
 TEST_F(ModelFileTest, WriterRefusesBadModelsAndUnwritablePaths) {

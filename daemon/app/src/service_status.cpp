@@ -107,6 +107,9 @@ std::string status_answer(const RunSlot& slot, const config::Config& cfg, bool t
     }
     j.end_object();
   }
+  j.key("interrupted_runs").begin_array();
+  for (const std::filesystem::path& d : slot.interrupted()) j.value(d.string());
+  j.end_array();
   write_last_fault(j, last);
   if (text) j.key("text").value(status_line(slot, cfg));
   j.end_object();

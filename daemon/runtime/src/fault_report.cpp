@@ -88,6 +88,10 @@ std::string describe(const FaultInfo& i) {
       if (!std::isfinite(i.value)) return name + ": theta is " + num(i.value) + " (not a number)";
       return name + ": |theta| = " + num(std::abs(i.value)) + " deg exceeds " + num(i.limit) +
              " deg (identification.travel_limit_deg)";
+    case Fault::kTelemetryWrite:
+      return name + ": the telemetry CSV could not be written (" +
+             std::strerror(static_cast<int>(i.count)) +
+             "); it ends on the last whole row written before";
   }
   return name;
 }
@@ -136,6 +140,9 @@ void write_fault_report(const FaultReport& report, const std::filesystem::path& 
   const bool closed = std::fclose(f) == 0;
   const int close_err = errno;
   if (!wrote || !closed) {
+    // A report cut short (a full disk) would read as a report of nothing: none is clearer, and
+    // the log and the exit say what the fault was.
+    (void)std::remove(file.c_str());
     throw std::runtime_error("fault report: writing '" + file.string() +
                              "' failed: " + std::strerror(!wrote ? write_err : close_err));
   }
