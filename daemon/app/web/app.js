@@ -163,9 +163,18 @@ connect();
 
 function fmt(v, digits) { return typeof v === 'number' ? v.toFixed(digits) : '-'; }
 
-// The past runs: their metrics and files, newest first; fetched at load and when a job ends.
+// The past runs: their metrics and files, newest first; fetched at load, when a job ends and
+// every few seconds, so that a transition the stream skipped (a reconnect, a dropped event)
+// still shows the run.
+const RUNS_REFRESH_MS = 5000;
 async function loadRuns() {
-  const r = await fetch('/api/runs');
+  let r;
+  try {
+    r = await fetch('/api/runs');
+  } catch (e) {  // the bridge restarting: ask again shortly
+    setTimeout(loadRuns, 1000);
+    return;
+  }
   if (!r.ok) {  // e.g. 429 while something else floods the bridge: ask again shortly
     setTimeout(loadRuns, 1000);
     return;
@@ -197,6 +206,7 @@ async function loadRuns() {
   window.flexctl.runs = document.querySelectorAll('#runs tbody tr').length;
 }
 loadRuns();
+setInterval(loadRuns, RUNS_REFRESH_MS);
 
 async function control(path, body) {
   const headers = { 'Content-Type': 'application/json', 'X-Flexctl': '1' };
