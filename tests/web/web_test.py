@@ -321,7 +321,8 @@ def browser_checks(rig, screenshot):
         bad = [p for p in page_rows
                if not (close(float(by_sample[p["sample"]]["theta_meas_deg"]), p["theta_deg"])
                        and close(float(by_sample[p["sample"]]["v_m_v"]), p["v_m"])
-                       and close(float(by_sample[p["sample"]]["v_oc_v"]), p["vibration_v"]))]
+                       and close(float(by_sample[p["sample"]]["v_oc_v"]), p["vibration_v"])
+                       and close(float(by_sample[p["sample"]]["tip_mm"]), p["tip_mm"]))]
         expect(not bad, "the page's last %d values are the telemetry's at their samples (%s)"
                % (len(page_rows), bad[:1]))
         expect(any(float(r["setpoint_deg"]) == 10.0 for r in rows),

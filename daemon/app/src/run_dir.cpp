@@ -17,6 +17,7 @@
 
 #include "flexctl/app/json.hpp"
 #include "flexctl/app/json_reader.hpp"
+#include "flexctl/runtime/telemetry.hpp"
 #include "flexctl/version.hpp"
 
 namespace flexctl::app {
@@ -24,21 +25,6 @@ namespace flexctl::app {
 namespace {
 
 namespace fs = std::filesystem;
-
-/// UTC time with milliseconds, e.g. `20261221T153000.123Z`: names that sort as the runs began.
-std::string utc_stamp() {
-  const auto now = std::chrono::system_clock::now();
-  const std::time_t secs = std::chrono::system_clock::to_time_t(now);
-  const auto ms = std::chrono::duration_cast<std::chrono::milliseconds>(now.time_since_epoch() %
-                                                                        std::chrono::seconds(1))
-                      .count();
-  std::tm tm{};
-  gmtime_r(&secs, &tm);
-  char stamp[40];
-  const std::size_t n = std::strftime(stamp, sizeof stamp, "%Y%m%dT%H%M%S", &tm);
-  std::snprintf(stamp + n, sizeof stamp - n, ".%03dZ", static_cast<int>(ms));
-  return stamp;
-}
 
 bool writable_dir(const fs::path& dir) { return ::access(dir.c_str(), W_OK | X_OK) == 0; }
 
@@ -67,7 +53,7 @@ fs::path new_run_dir(const fs::path& base, std::string_view what) {
   if (ec) {
     throw std::invalid_argument("cannot create " + base.string() + " for the run: " + ec.message());
   }
-  const std::string stem = utc_stamp() + "-" + std::string(what);
+  const std::string stem = runtime::utc_file_stamp() + "-" + std::string(what);
   for (int n = 1;; ++n) {
     const fs::path dir = base / (n == 1 ? stem : stem + "-" + std::to_string(n));
     if (fs::create_directory(dir, ec)) return dir;

@@ -39,6 +39,7 @@ void write_progress(JsonWriter& j, const RunSlot& slot, const config::Config& cf
   }
   j.key("theta_deg").value(mpc::theta_deg_of(s.y[0], cfg.plant.potentiometer.gain_v_per_rad));
   j.key("vibration_v").value(s.y[1]);
+  j.key("tip_mm").value(s.tip_mm);  // null (NaN) on hardware
   j.key("y_v").begin_array().value(s.y[0]).value(s.y[1]).end_array();
   j.key("u_applied_v").begin_array().value(s.u_applied[0]).value(s.u_applied[1]).end_array();
   j.key("setpoint_deg").value(s.setpoint_deg);

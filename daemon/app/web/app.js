@@ -48,15 +48,25 @@ function makeChart(id, datasets, yRange) {
   });
 }
 
+// The vibration chart's right axis: the simulated rig's true tip deflection, which hardware
+// does not measure (its dataset stays hidden there).
+const TIP_RANGE_MM = [-10, 10];
 const charts = {
   theta: makeChart('c-theta', [lineDataset('theta', '#1565c0'),
                                lineDataset('setpoint', '#e65100', true)], [-10, 60]),
-  vib: makeChart('c-vib', [lineDataset('vibration', '#6a1b9a')], [-1, 1]),
+  vib: makeChart('c-vib', [lineDataset('vibration', '#6a1b9a'),
+                           Object.assign(lineDataset('tip (sim) [mm]', '#8d6e63', true),
+                                         { yAxisID: 'tip', hidden: true })], [-1, 1]),
   vm: makeChart('c-vm', [lineDataset('v_m', '#2e7d32'), lineDataset('+limit', '#b71c1c', true),
                          lineDataset('-limit', '#b71c1c', true)], [-30, 30]),
   vp: makeChart('c-vp', [lineDataset('v_p', '#00838f'), lineDataset('+limit', '#b71c1c', true),
                          lineDataset('-limit', '#b71c1c', true)], [-220, 220]),
 };
+charts.vib.options.scales.tip = {
+  type: 'linear', position: 'right', display: 'auto', min: TIP_RANGE_MM[0], max: TIP_RANGE_MM[1],
+  grid: { drawOnChartArea: false }, title: { display: true, text: 'tip [mm]' },
+};
+charts.vib.update('none');
 
 let jobId = null;
 let dirty = false;
@@ -112,6 +122,10 @@ function onEvent(ev) {
   push(charts.theta.data.datasets[0], t, p.theta_deg);
   push(charts.theta.data.datasets[1], t, p.setpoint_deg);
   push(charts.vib.data.datasets[0], t, p.vibration_v);
+  if (typeof p.tip_mm === 'number') {
+    charts.vib.data.datasets[1].hidden = false;
+    push(charts.vib.data.datasets[1], t, p.tip_mm);
+  }
   push(charts.vm.data.datasets[0], t, p.u_applied_v[0]);
   push(charts.vp.data.datasets[0], t, p.u_applied_v[1]);
   const t0 = Math.max(0, t - WINDOW_S);
@@ -121,7 +135,7 @@ function onEvent(ev) {
     c.options.scales.x.max = t0 + WINDOW_S;
   }
   window.flexctl.pending = { sample: p.sample, t_s: t, theta_deg: p.theta_deg,
-                             setpoint_deg: p.setpoint_deg, vibration_v: p.vibration_v,
+                             setpoint_deg: p.setpoint_deg, vibration_v: p.vibration_v, tip_mm: p.tip_mm,
                              v_m: p.u_applied_v[0], v_p: p.u_applied_v[1], job: job.id };
   window.flexctl.trail.push(window.flexctl.pending);
   if (window.flexctl.trail.length > 200) window.flexctl.trail.shift();

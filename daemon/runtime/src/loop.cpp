@@ -238,6 +238,7 @@ void RtLoop::publish(const CycleRecord& rec) noexcept {
   s.controlled = rec.controlled;
   s.law_status = rec.law_status;
   s.setpoint_deg = rec.setpoint_deg;
+  s.tip_mm = rec.truth.tip_mm;
   s.overruns = overruns_;
   s.telemetry_dropped = telemetry_ ? telemetry_->stats().dropped : 0;
   s.wake_late_max_us = wake_hist_.count() > 0 ? wake_hist_.max() : 0.0;

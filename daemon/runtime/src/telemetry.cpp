@@ -145,7 +145,10 @@ std::size_t format_csv_row(const CycleRecord& rec, bool theta_is_truth,
   return static_cast<std::size_t>(o.p - buf.data());
 }
 
-std::string utc_timestamp() {
+namespace {
+
+/// The current UTC time as `date_format` (strftime) followed by ".mmmZ".
+std::string utc_with_ms(const char* date_format) {
   const auto now = std::chrono::system_clock::now();
   const std::time_t secs = std::chrono::system_clock::to_time_t(now);
   const auto ms = std::chrono::duration_cast<std::chrono::milliseconds>(now.time_since_epoch() %
@@ -154,10 +157,16 @@ std::string utc_timestamp() {
   std::tm tm{};
   gmtime_r(&secs, &tm);
   char buf[40];
-  const std::size_t n = std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%S", &tm);
+  const std::size_t n = std::strftime(buf, sizeof buf, date_format, &tm);
   std::snprintf(buf + n, sizeof buf - n, ".%03dZ", static_cast<int>(ms));
   return buf;
 }
+
+}  // namespace
+
+std::string utc_timestamp() { return utc_with_ms("%Y-%m-%dT%H:%M:%S"); }
+
+std::string utc_file_stamp() { return utc_with_ms("%Y%m%dT%H%M%S"); }
 
 struct TelemetryWriter::Impl {
   Impl(std::filesystem::path p, std::size_t capacity, TelemetryInfo i, RecordSink* next)

@@ -227,7 +227,9 @@ TEST_F(RtLoopTest, TelemetryThatCannotBeWrittenEndsTheRunAsAFaultAtZeroVolts) {
   ASSERT_GT(csv.rows.size(), 0u);
   for (std::size_t k = 0; k < csv.rows.size(); ++k) {
     ASSERT_EQ(csv.rows[k].size(), csv.header.size()) << "row " << k;
-    if (k > 0) ASSERT_LT(std::stoull(csv.rows[k - 1][0]), std::stoull(csv.rows[k][0]));
+    if (k > 0) {
+      ASSERT_LT(std::stoull(csv.rows[k - 1][0]), std::stoull(csv.rows[k][0]));
+    }
   }
   EXPECT_LE(std::filesystem::file_size(out_ / "telemetry.csv"), kLimitBytes);
 }

@@ -99,6 +99,9 @@ struct LiveStatus {
   bool controlled = false;
   std::uint8_t law_status = 0;  ///< CycleRecord::law_status of the last sample
   double setpoint_deg = 0.0;    ///< CycleRecord::setpoint_deg of the last sample [deg]
+  /// The simulated rig's true elastic tip deflection w(L) of the last sample [mm] (its truth
+  /// probe); NaN on hardware, which has no such sensor.
+  double tip_mm = std::numeric_limits<double>::quiet_NaN();
   std::uint64_t overruns = 0;
   std::uint64_t telemetry_dropped = 0;
   double wake_late_max_us = 0.0;  ///< worst wake lateness so far [us]

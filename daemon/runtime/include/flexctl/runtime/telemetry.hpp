@@ -98,4 +98,8 @@ class TelemetryWriter final : public RecordSink {
 /// @note Not real-time safe.
 [[nodiscard]] std::string utc_timestamp();
 
+/// The current UTC time with milliseconds in the form of a file name that sorts as time goes,
+/// e.g. `20261221T153000.123Z` (run directory names). @note Not real-time safe.
+[[nodiscard]] std::string utc_file_stamp();
+
 }  // namespace flexctl::runtime
