@@ -108,13 +108,20 @@ void check_writable_file(const fs::path& file, std::string_view what) {
 }
 
 void make_output_dir(const fs::path& dir, std::string_view what) {
-  check_writable_dir(dir, what);
+  const std::string opt(what);
   std::error_code ec;
+  if (fs::exists(dir, ec) && !fs::is_directory(dir, ec)) {
+    throw std::invalid_argument(opt + " " + dir.string() + " is a file, not a directory");
+  }
   fs::create_directories(dir, ec);
-  if (ec) throw std::invalid_argument(std::string(what) + " " + dir.string() + ": " + ec.message());
+  if (ec) throw std::invalid_argument(opt + " " + dir.string() + ": " + ec.message());
+  if (!writable_dir(dir)) {
+    throw std::invalid_argument(opt + " " + dir.string() + " is not writable");
+  }
 }
 
 void prepare_out_dir(const fs::path& dir, bool overwrite) {
+  check_writable_dir(dir, "--out");
   make_output_dir(dir, "--out");
   std::error_code ec;
   if (fs::is_empty(dir, ec)) return;

@@ -55,9 +55,10 @@ void check_writable_file(const std::filesystem::path& file, std::string_view wha
 /// not a file, its parent exists. @throws std::invalid_argument as check_writable_file.
 void check_writable_dir(const std::filesystem::path& dir, std::string_view what);
 
-/// check_writable_dir, then creates `dir` (and nothing above its parent): an output directory
-/// that is not a run directory (simulate --out, identify --plot, model --out), whose files are
-/// replaced. @throws std::invalid_argument as check_writable_dir, or naming the system's error.
+/// Creates `dir` and any missing parents: an output directory that is not a run directory
+/// (simulate --out, identify --plot, model --out), whose files are replaced.
+/// @throws std::invalid_argument naming the option and the path when it is a file, cannot be
+/// created (the system's error) or is not writable.
 void make_output_dir(const std::filesystem::path& dir, std::string_view what);
 
 /// Writes `text` to `dir/name` atomically (a temporary file, flushed, renamed over it), so a
