@@ -44,8 +44,7 @@ class Builder {
   void claim(const std::string& path, int line, Context& ctx);
   /// `path` is one key of `alt`: refuses the other key in the same source, and lets the samples
   /// key replace a seconds value of an earlier layer.
-  void claim_one_of(const SecondsAlternative& alt, const std::string& path, int line,
-                    Context& ctx);
+  void claim_one_of(const SecondsAlternative& alt, const std::string& path, int line, Context& ctx);
   void record(const std::string& path, int line, const Context& ctx);
   /// `key_line` is the line of the key naming `path` (0 for --set).
   void apply(const std::string& path, int key_line, const YamlNode& node, Context& ctx);

@@ -13,15 +13,15 @@
 #include <filesystem>
 #include <fstream>
 #include <initializer_list>
-#include <span>
 #include <limits>
+#include <span>
 #include <string_view>
 #include <utility>
 
 #include "assign.hpp"
 #include "errors.hpp"
-#include "fnv1a64.hpp"
 #include "fields.hpp"
+#include "fnv1a64.hpp"
 #include "yaml_tree.hpp"
 
 namespace flexctl::config {
@@ -52,12 +52,18 @@ constexpr std::size_t kNumbersPerCoefficient = 8;
 
 /// Keys whose difference changes what the models mean, for any vibration sensor.
 constexpr std::string_view kMeaningKeys[] = {
-    "plant.vibration_sensor",        "plant.potentiometer.gain_v_per_rad",
-    "amplifiers.motor.gain_v_per_v", "amplifiers.pzt.gain_v_per_v",
-    "daq.theta_in.min_v",            "daq.theta_in.max_v",
-    "daq.strain_in.min_v",           "daq.strain_in.max_v",
-    "daq.motor_out.min_v",           "daq.motor_out.max_v",
-    "daq.pzt_out.min_v",             "daq.pzt_out.max_v",
+    "plant.vibration_sensor",
+    "plant.potentiometer.gain_v_per_rad",
+    "amplifiers.motor.gain_v_per_v",
+    "amplifiers.pzt.gain_v_per_v",
+    "daq.theta_in.min_v",
+    "daq.theta_in.max_v",
+    "daq.strain_in.min_v",
+    "daq.strain_in.max_v",
+    "daq.motor_out.min_v",
+    "daq.motor_out.max_v",
+    "daq.pzt_out.min_v",
+    "daq.pzt_out.max_v",
 };
 /// The gain chain of each vibration sensor (hal::VibrationSensor order): what turns the beam's
 /// strain into the vibration CV's volts.
@@ -276,11 +282,11 @@ std::string read_text(const std::string& path) {
   const std::int64_t length = declared_length(text);
   const std::size_t limit = std::max(detail::kMaxTextBytes, max_file_bytes(length));
   if (text.size() > limit) {
-    throw ConfigError("model file " + path + " is " +
-                      (text.size() > cap ? "more than " + std::to_string(cap)
-                                         : std::to_string(text.size())) +
-                      " bytes; a flexctl model file of model_length " + std::to_string(length) +
-                      " is at most " + std::to_string(limit) + " bytes");
+    throw ConfigError(
+        "model file " + path + " is " +
+        (text.size() > cap ? "more than " + std::to_string(cap) : std::to_string(text.size())) +
+        " bytes; a flexctl model file of model_length " + std::to_string(length) + " is at most " +
+        std::to_string(limit) + " bytes");
   }
   return text;
 }
@@ -587,7 +593,8 @@ std::string format_model_file(const mpc::PlantStepModels& models, const ModelMet
                               " sigma values for " + std::to_string(length) + " coefficients");
       }
       if (!sigma.allFinite() || (sigma.size() > 0 && sigma.minCoeff() < 0.0)) {
-        write_error(path, std::string(kPairKeys[cv][mv]) + " has a sigma that is not finite and >= 0");
+        write_error(path,
+                    std::string(kPairKeys[cv][mv]) + " has a sigma that is not finite and >= 0");
       }
       // Stored as written, so that the checksum covers what a reader gets back.
       Eigen::VectorXd& rounded = sigmas[ucv][umv];
@@ -747,8 +754,8 @@ ModelFile parse_model_file(std::string_view text, const std::string& path) {
     }
     v.resize(length);
     for (Eigen::Index k = 0; k < length; ++k) {
-      v(k) = rd.real(n.items[static_cast<std::size_t>(k)],
-                     what + "[" + std::to_string(k + 1) + "]");
+      v(k) =
+          rd.real(n.items[static_cast<std::size_t>(k)], what + "[" + std::to_string(k + 1) + "]");
     }
   };
   for (int cv = 0; cv < 2; ++cv) {
@@ -784,8 +791,7 @@ ModelFile parse_model_file(std::string_view text, const std::string& path) {
 
   const YamlNode& sum_node = rd.require(root, "checksum", "");
   const std::string& stored = rd.scalar(sum_node, "checksum");
-  const std::string computed =
-      checksum_text(version, ts, length, out.metadata.provenance, pairs);
+  const std::string computed = checksum_text(version, ts, length, out.metadata.provenance, pairs);
   if (stored.rfind(kChecksumPrefix, 0) != 0) {
     rd.fail(sum_node.line, "checksum (" + stored + ") must start with " + kChecksumPrefix);
   }

@@ -27,7 +27,8 @@ std::string to_yaml(const Config& config) {
   for (const detail::ConfigField& field : detail::config_fields()) {
     // One key of a samples / seconds pair: the one in use, so the output loads back.
     if (const detail::SecondsAlternative* alt = detail::seconds_alternative_of(field.path)) {
-      const auto& seconds = std::get<detail::RealRef<Config>>(detail::find_field(alt->seconds)->ref);
+      const auto& seconds =
+          std::get<detail::RealRef<Config>>(detail::find_field(alt->seconds)->ref);
       if ((seconds.ref(c) > 0.0) != (field.path == alt->seconds)) continue;
     }
     std::vector<std::string_view> parts;

@@ -359,10 +359,10 @@ TEST(ConfigLayering, SetMayFixWhatTheFileLeftInconsistent) {
 
 TEST(ConfigSeconds, HorizonsInSecondsMeanTheSameTimeAtEveryPeriod) {
   const ScratchDir dir;
-  const std::string rig = dir.write(
-      "rig.yaml",
-      "controller:\n  prediction_horizon: {theta_s: 0.3, vibration_s: 0.15}\n"
-      "  move_horizon: {motor_s: 0.03, pzt_s: 0.02}\n");
+  const std::string rig =
+      dir.write("rig.yaml",
+                "controller:\n  prediction_horizon: {theta_s: 0.3, vibration_s: 0.15}\n"
+                "  move_horizon: {motor_s: 0.03, pzt_s: 0.02}\n");
   for (const auto& [period, p_theta, p_vib, nu_m, nu_p] :
        {std::tuple{10.0, 30, 15, 3, 2}, std::tuple{1.0, 300, 150, 30, 20},
         std::tuple{5.0, 60, 30, 6, 4}}) {
@@ -612,7 +612,8 @@ TEST(ConfigRoundTrip, EveryKeyAddressesItsOwnMemberAndRoundTripsExactly) {
           // A seconds key comes back with its samples key resolved at the period.
           if (const detail::SecondsAlternative* alt = detail::seconds_alternative_of(field.path);
               alt != nullptr && alt->seconds == field.path) {
-            const auto& samples = std::get<detail::IntRef<Config>>(detail::find_field(alt->samples)->ref);
+            const auto& samples =
+                std::get<detail::IntRef<Config>>(detail::find_field(alt->samples)->ref);
             const auto& seconds = std::get<detail::RealRef<Config>>(field.ref);
             samples.ref(expected) = static_cast<int>(
                 std::lround(seconds.ref(expected) * 1000.0 / expected.loop.period_ms));
@@ -640,8 +641,9 @@ TEST(ConfigToYaml, EveryKeyIsWrittenOnceWithAComment) {
     // Of a samples / seconds pair only the key in use: lab-rig gives its horizons in samples.
     if (const detail::SecondsAlternative* alt = detail::seconds_alternative_of(field.path);
         alt != nullptr && alt->seconds == field.path) {
-      EXPECT_THAT(yaml, Not(HasSubstr(" " + std::string(field.path.substr(field.path.rfind('.') + 1)) +
-                                      ":")));
+      EXPECT_THAT(
+          yaml,
+          Not(HasSubstr(" " + std::string(field.path.substr(field.path.rfind('.') + 1)) + ":")));
       continue;
     }
     // Walk down the section headers to the key's own line.

@@ -163,13 +163,7 @@ void write_json(const std::vector<SimulationResult>& results, const PaperTable* 
   for (const SimulationResult& r : results) {
     j.begin_object().key("scheme").value(mpc::to_string(r.scheme));
     write_metrics_json(j, r.metrics);
-    j.key("qp_status_counts").begin_object();
-    for (int s = 0; s < mpc::kDmcStatusCount; ++s) {
-      j.key(mpc::to_string(static_cast<mpc::DmcStatus>(s)))
-          .value(static_cast<unsigned long long>(r.dmc_status_counts[static_cast<std::size_t>(s)]));
-    }
-    j.end_object();
-    j.key("qp_max_iterations").value(static_cast<long long>(r.max_qp_iterations));
+    write_qp_json(j, r.dmc_status_counts, r.max_qp_iterations);
     j.key("faulted").value(r.faulted);
     if (const PaperRow* p = paper_row(table, r.scheme)) {
       j.key("paper").begin_object().key("table").value(table->name);

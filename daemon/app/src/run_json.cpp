@@ -41,4 +41,15 @@ void write_metrics_json(JsonWriter& w, const RunMetrics& m) {
   }
 }
 
+void write_qp_json(JsonWriter& w, const std::array<std::uint64_t, mpc::kDmcStatusCount>& counts,
+                   int max_iterations) {
+  w.key("qp_status_counts").begin_object();
+  for (int s = 0; s < mpc::kDmcStatusCount; ++s) {
+    w.key(mpc::to_string(static_cast<mpc::DmcStatus>(s)))
+        .value(static_cast<unsigned long long>(counts[static_cast<std::size_t>(s)]));
+  }
+  w.end_object();
+  w.key("qp_max_iterations").value(static_cast<long long>(max_iterations));
+}
+
 }  // namespace flexctl::app

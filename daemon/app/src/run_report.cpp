@@ -24,13 +24,7 @@ void write_run_entry(JsonWriter& j, const RunReport& r, bool with_backend) {
   j.begin_object().key("scheme").value(r.scheme);
   if (with_backend) j.key("backend").value(r.backend);
   if (r.metrics) write_metrics_json(j, *r.metrics);
-  j.key("qp_status_counts").begin_object();
-  for (int s = 0; s < mpc::kDmcStatusCount; ++s) {
-    j.key(mpc::to_string(static_cast<mpc::DmcStatus>(s)))
-        .value(static_cast<unsigned long long>(r.dmc_status_counts[static_cast<std::size_t>(s)]));
-  }
-  j.end_object();
-  j.key("qp_max_iterations").value(static_cast<long long>(r.max_qp_iterations));
+  write_qp_json(j, r.dmc_status_counts, r.max_qp_iterations);
   j.key("faulted").value(r.exit_code == 3);
   j.end_object();
 }

@@ -67,8 +67,7 @@ void check_provenance(const config::ModelFile& file, const config::Config& cfg, 
   std::string meaning;
   std::string informational;
   for (const config::ProvenanceMismatch& d : diff) {
-    std::string& list =
-        d.effect == config::ProvenanceEffect::kMeaning ? meaning : informational;
+    std::string& list = d.effect == config::ProvenanceEffect::kMeaning ? meaning : informational;
     list += fmt::format("{}{} (model {}, configuration {})", list.empty() ? "" : ", ", d.key,
                         d.recorded, d.configured);
   }
@@ -78,8 +77,8 @@ void check_provenance(const config::ModelFile& file, const config::Config& cfg, 
                  informational);
   }
   if (meaning.empty()) return;
-  const std::string what = where + " was identified with settings that change what its models " +
-                           "mean: " + meaning;
+  const std::string what =
+      where + " was identified with settings that change what its models " + "mean: " + meaning;
   if (!force) {
     throw std::invalid_argument(what +
                                 "; identify the model again with this configuration, or --force "

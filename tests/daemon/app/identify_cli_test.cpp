@@ -192,12 +192,12 @@ TEST_F(IdentifyCli, APvdfModelOnTheStrainGaugeRigIsRefusedUnlessForced) {
 
 TEST_F(IdentifyCli, AModelTakenWithOtherAmplifierGainsIsRefusedNamingThem) {
   const fs::path other = dir_ / "other_gain.yaml";
-  const Result id = flexctl("identify --set amplifiers.pzt.gain_v_per_v=15 --out " + other.string());
+  const Result id =
+      flexctl("identify --set amplifiers.pzt.gain_v_per_v=15 --out " + other.string());
   ASSERT_EQ(id.code, 0) << id.out;
   const Result r = simulate_with(other);
   EXPECT_EQ(r.code, 2) << r.out;
-  EXPECT_TRUE(contains(r.out, "amplifiers.pzt.gain_v_per_v (model 15, configuration 20)"))
-      << r.out;
+  EXPECT_TRUE(contains(r.out, "amplifiers.pzt.gain_v_per_v (model 15, configuration 20)")) << r.out;
   const Result forced = simulate_with(other, "--force");
   EXPECT_EQ(forced.code, 0) << forced.out;
   EXPECT_TRUE(contains(forced.out, "amplifiers.pzt.gain_v_per_v (model 15, configuration 20)"))
@@ -209,8 +209,7 @@ TEST_F(IdentifyCli, AnotherRigNameOnlyWarns) {
   ASSERT_EQ(identify_.code, 0) << identify_.out;
   const Result r = simulate_with(model(), "--set rig_name=bench-2");
   EXPECT_EQ(r.code, 0) << r.out;
-  EXPECT_TRUE(contains(r.out, "rig_name (model \"lab-rig\", configuration \"bench-2\")"))
-      << r.out;
+  EXPECT_TRUE(contains(r.out, "rig_name (model \"lab-rig\", configuration \"bench-2\")")) << r.out;
   EXPECT_TRUE(contains(r.out, "do not change its meaning")) << r.out;
 }
 

@@ -128,8 +128,8 @@ TEST(ControlCycleTest, ArmRequestIsRefusedWhenThatSampleFails) {
   EXPECT_EQ(scheme.updates(), 0u);
 }
 
-// The failure path every exit must take: a DAQ that fails on cycle 3 leaves the outputs at 0 V and a fault
-// record with cycles 1..3 (samples 0, 1, 2).
+// The failure path every exit must take: a DAQ that fails on cycle 3 leaves the outputs at 0 V and
+// a fault record with cycles 1..3 (samples 0, 1, 2).
 TEST(ControlCycleTest, DaqFailingOnCycleThreeLeavesZeroVoltsAndThreeCycleRecord) {
   ScriptedDaq daq(DaqScript{.fail_read_at = 3});
   ProportionalScheme scheme;

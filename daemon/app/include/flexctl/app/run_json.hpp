@@ -4,8 +4,12 @@
 /// The JSON form of run results, one definition each, shared by every command and the service
 /// that prints them (`run --json`, `simulate --json`, `status`). Not real-time safe.
 
+#include <array>
+#include <cstdint>
+
 #include "flexctl/app/json.hpp"
 #include "flexctl/app/metrics.hpp"
+#include "flexctl/mpc/dmc_status.hpp"
 #include "flexctl/runtime/loop.hpp"
 
 namespace flexctl::app {
@@ -20,5 +24,10 @@ void write_loop_json(JsonWriter& w, const runtime::LoopStats& stats);
 /// pzt_v_peak, mean_angular_velocity_deg_s`), into the open object of `w` (a metric the run does
 /// not define is null).
 void write_metrics_json(JsonWriter& w, const RunMetrics& m);
+
+/// Writes `"qp_status_counts": {<DmcStatus name>: samples, ...}, "qp_max_iterations": n` into the
+/// open object of `w`: how often each law outcome occurred and the largest QP iteration count.
+void write_qp_json(JsonWriter& w, const std::array<std::uint64_t, mpc::kDmcStatusCount>& counts,
+                   int max_iterations);
 
 }  // namespace flexctl::app
